@@ -1,4 +1,4 @@
-"""Sensitivity of the phase-scheme rate gap to L and to the direct-link loss (NOTES item 4).
+"""Sensitivity of the phase-scheme rate gap to L and to the direct-link loss (docs/assumptions.md A4).
 
 Default geometry: BS at (0, 0); the low-layer RIS aircraft flies at h = 100 m over
 x in [0, 2000] m (2001 samples, 1 m apart); the high-layer aircraft is 100 m ahead of

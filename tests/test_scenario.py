@@ -82,7 +82,7 @@ def test_missing_file_and_directory(tmp_path: Path) -> None:
 def test_preset_is_the_default_and_frozen() -> None:
     sc = scenario.default()
     assert sc.layers.speeds_mps == (30.0, 45.0, 60.0)
-    assert sc.channel.tx_power_dbm == 30.0  # NOTES 1: 300 dBm corrected
+    assert sc.channel.tx_power_dbm == 30.0  # docs/assumptions.md A1: 300 dBm corrected
     assert sc.time.n_steps == 300
     with pytest.raises(ValidationError):
         sc.time.dt_s = 1.0  # type: ignore[misc]

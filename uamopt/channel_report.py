@@ -20,7 +20,7 @@ from uamopt.io import atomic_savefig, atomic_write_csv
 from uamopt.physics.channel import Interferer, rate_timeseries
 from uamopt.scenario import Scenario
 
-# Fig. 9's schemes; NOTES 7: the paper lists "pi, pi/3, pi/3, ..."; we read pi/2.
+# Fig. 9's schemes; docs/assumptions.md A7: the paper lists "pi, pi/3, pi/3, ..."; we read pi/2.
 RESOLUTIONS = {"pi": 1.0, "pi/2": 1 / 2, "pi/3": 1 / 3, "pi/4": 1 / 4, "pi/6": 1 / 6, "pi/12": 1 / 12}
 CASES = ("airborne", "airborne-interference", "stationary")
 

@@ -25,6 +25,22 @@ app = typer.Typer(
 EXIT_INPUT = 2
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from uamopt import __version__
+
+        typer.echo(f"uamopt {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                 help="Print the version and exit."),
+) -> None:
+    """RIS-aided trajectory optimisation in layered Urban Air Mobility."""
+
+
 def _load(file: Path | None) -> scenario_mod.Scenario:
     return scenario_mod.default() if file is None else scenario_mod.load(file)
 

@@ -9,9 +9,9 @@ name in the same folder, then ``os.replace``):
 * ``bound_vs_sim.csv`` every simulated (scheme, load, delay) with the three bounds and
   the simulation's estimate and interval;
 * ``fig8.png``        the four panels;
-* ``claims.json``     NOTES item 14's claims evaluated from the computed curves.
+* ``claims.json``     docs/assumptions.md A14's claims evaluated from the computed curves.
 
-"Failure probability" is ``P{D > d}`` (NOTES 13). The claims are evaluated on the
+"Failure probability" is ``P{D > d}`` (docs/assumptions.md A13). The claims are evaluated on the
 union bound (the paper's method) on a fine load grid reaching past every scheme's
 saturation, independent of ``loads_mb``.
 """
@@ -74,7 +74,7 @@ def _fmt(v: float | None) -> str:
 
 def evaluate_claims(loads: np.ndarray, p_target: dict[str, np.ndarray], target_s: float,
                     sim_note: str = "") -> list[dict[str, Any]]:
-    """NOTES item 14's claims from ``P{D > target}`` curves (L,) per scheme on ``loads``."""
+    """docs/assumptions.md A14's claims from ``P{D > target}`` curves (L,) per scheme on ``loads``."""
     out: list[dict[str, Any]] = []
     top = float(loads[-1])
     for name, paper in (("control", 30.0), ("direct", 32.0), ("ris", 45.0)):

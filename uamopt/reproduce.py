@@ -100,7 +100,7 @@ TINY = Profile("tiny", flight_s=5.0, n_seeds_flights=2, fig13_flight_s=4.0, fig1
                delay_quick=True)
 
 # --------------------------------------------------------------------- constants
-# Fig. 9's schemes; NOTES 7: the paper's duplicate "pi/3" is read as pi/2.
+# Fig. 9's schemes; docs/assumptions.md A7: the paper's duplicate "pi/3" is read as pi/2.
 RESOLUTIONS: dict[str, float] = {"pi": 1.0, "pi/2": 1 / 2, "pi/3": 1 / 3, "pi/4": 1 / 4,
                                  "pi/6": 1 / 6, "pi/12": 1 / 12}
 SCHEMES: tuple[str, ...] = ("continuous", "fixed", *(f"discrete {r}" for r in RESOLUTIONS))

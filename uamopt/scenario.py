@@ -89,7 +89,7 @@ PhaseScheme = Literal["continuous", "discrete", "fixed", "optimal-discrete"]
 
 
 class Ris(_Section):
-    """RIS panel: L elements on a sqrt(L) x sqrt(L) panel (NOTES 5)."""
+    """RIS panel: L elements on a sqrt(L) x sqrt(L) panel (docs/assumptions.md A5)."""
 
     n_elements: Annotated[int, Field(gt=0)] = 4096
     wavelength_m: PosFloat = SPEED_OF_LIGHT_MPS / 28e9
@@ -134,7 +134,7 @@ class Interference(_Section):
 
 # ------------------------------------------------------------------ safety, motion
 class Safety(_Section):
-    """Car-following separation d_safe = (B-b)/(2Bb) v^2 + v (t1+t2) (NOTES 15)."""
+    """Car-following separation d_safe = (B-b)/(2Bb) v^2 + v (t1+t2) (docs/assumptions.md A15)."""
 
     leader_decel_mps2: PosFloat = 4.0  # B
     follower_decel_mps2: PosFloat = 3.5  # b
@@ -200,7 +200,7 @@ class Time(_Section):
 class LayerSwitching(_Section):
     enabled: bool = True
     p_ls: Prob = 0.4
-    rule: Literal["text", "listing"] = "text"  # text: p_ls one side, 2 p_ls both (NOTES 19)
+    rule: Literal["text", "listing"] = "text"  # text: p_ls one side, 2 p_ls both (docs/assumptions.md A19)
     backoff_window_initial: Annotated[int, Field(ge=1)] = 4
     backoff_window_cap: Annotated[int, Field(ge=1)] = 32
     # Simulator choices (docs/simulator.md, layer switching):
@@ -251,7 +251,7 @@ class Aircraft(_Section):
 
 # ---------------------------------------------------------------- network calculus
 class Netcalc(_Section):
-    """Dual-plane delay analysis (Sec. III-B). Units: Mb, Mb/s, s (NOTES 12).
+    """Dual-plane delay analysis (Sec. III-B). Units: Mb, Mb/s, s (docs/assumptions.md A12).
 
     ``loads_mb`` are offered loads in Mb per second: packets of ``packet_size_mb``
     arrive as a Poisson process of rate ``load / packet_size_mb`` per second.
@@ -461,9 +461,43 @@ def read_toml(path: str | Path, expected: str = "a TOML file") -> dict[str, Any]
         raise InputError(f"cannot read: {exc.strerror or exc}", file=str(p)) from None
 
 
+#: The repository's problems/, shipped inside the package (a symlink in the source tree,
+#: real files in a wheel), so instances resolve by name in any install.
+SHIPPED_PROBLEMS = Path(__file__).resolve().parent / "data" / "problems"
+
+
+def shipped() -> list[str]:
+    """Names of the shipped instance files, e.g. ``"p4/airborne-pi3"`` (``problems/`` paths
+    without ``.toml``; study and suite files, which are not instances, left out)."""
+    return sorted(p.relative_to(SHIPPED_PROBLEMS).with_suffix("").as_posix()
+                  for p in SHIPPED_PROBLEMS.rglob("*.toml")
+                  if p.parent.name not in ("studies", "suites"))
+
+
+def resolve(path: str | Path) -> Path:
+    """The file for an instance argument: an existing path as given, else a shipped
+    instance by name (``"p4/airborne-pi3"``, with or without ``.toml``, or with a leading
+    ``problems/``). Anything else is returned unchanged (reading it reports no such file).
+    """
+    p = Path(path)
+    if p.exists():
+        return p
+    name = p.as_posix().removeprefix("problems/").removesuffix(".toml")
+    if name and not p.is_absolute() and ".." not in Path(name).parts:
+        cand = SHIPPED_PROBLEMS / f"{name}.toml"
+        if cand.is_file():
+            return cand
+    return p
+
+
 def load(path: str | Path) -> Scenario:
-    """Load and validate one instance file (TOML)."""
-    return from_mapping(read_toml(path), source=str(Path(path)))
+    """Load and validate one instance: a TOML file, or a shipped instance by name
+    (:func:`resolve`, :func:`shipped`)."""
+    p = resolve(path)
+    if not p.exists():
+        raise InputError("no such file, nor a shipped instance name (e.g. p4/airborne-pi3; "
+                         "uamopt.scenario.shipped() lists them)", file=str(p))
+    return from_mapping(read_toml(p), source=str(p))
 
 
 def json_schema() -> dict[str, Any]:

@@ -4,20 +4,18 @@
 The PSO heuristic, the exact lattice, IPOPT on one P4 instance.
 
 Every backend sees the same model; every answer is re-evaluated by the model, so a
-backend that claims success on an infeasible point is demoted.
+backend that claims success on an infeasible point is demoted. The lattice backend
+certifies a global optimum; PSO and IPOPT report what they found.
 """
 
 import time
-from pathlib import Path
+
+import matplotlib.pyplot as plt
 
 from uamopt import backends, formulations, scenario
 from uamopt.result import finalize
 
-try:
-    ROOT = Path(__file__).resolve().parents[2]
-except NameError:  # the docs build runs the example from docs/examples, without __file__
-    ROOT = Path.cwd().resolve().parents[1]
-sc = scenario.load(ROOT / "problems/p4/airborne-pi12.toml")
+sc = scenario.load("p4/airborne-pi12")  # a shipped instance, by name
 model = formulations.build(sc)
 
 rows = []
@@ -33,3 +31,16 @@ for name, status, fun, _viol, dt in rows:
     print(f"{name:8} {status:10} {fun:11.3e} {fun - best:10.2e} {dt * 1e3:9.2f}")
 # The lattice solver certifies the global optimum: nobody beats it.
 assert rows[1][2] <= best + 1e-12
+
+# %%
+# Objective gap and solve time per backend
+# ----------------------------------------
+fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(8, 3.5))
+names = [r[0] for r in rows]
+ax0.bar(names, [max(r[2] - best, 1e-16) for r in rows], color=["C0", "C2", "C1"])
+ax0.set(yscale="log", ylabel="objective gap to the best (floor 1e-16)",
+        title="gap (lower is better)")
+ax1.bar(names, [r[4] * 1e3 for r in rows], color=["C0", "C2", "C1"])
+ax1.set(ylabel="wall time [ms]", title="solve time, one run")
+fig.suptitle(sc.name)
+fig.tight_layout()

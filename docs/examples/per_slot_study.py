@@ -13,6 +13,9 @@ The command line equivalent is ``uamopt slots --out DIR --backends pso,lattice``
 
 import math
 
+import matplotlib.pyplot as plt
+import numpy as np
+
 from uamopt import scenario
 from uamopt.study.per_slot import run_per_slot_study, summarize
 
@@ -36,3 +39,16 @@ for s in summary:
 # the exact lattice solver is never beaten on a P4 slot
 lattice = [s for s in summary if s["kind"] == "p4" and s["backend"] == "lattice"]
 assert lattice and lattice[0]["success_rate"] == 1.0
+
+# %%
+# Solve time of each P4 backend, slot by slot
+# -------------------------------------------
+fig, ax = plt.subplots(figsize=(7, 3.5))
+for backend in ("pso", "lattice"):
+    p4 = [r for r in rows if r["kind"] == "p4" and r["backend"] == backend]
+    ax.semilogy([r["t_s"] for r in p4], np.array([r["solve_time_s"] for r in p4]) * 1e3,
+                "o-", ms=4, label=backend)
+ax.axhline(p4[0]["deadline_s"] * 1e3, color="0.4", ls="--", label="slot budget")
+ax.set(xlabel="flight time t [s]", ylabel="solve time [ms]", title="P4 per large time slot")
+ax.legend()
+fig.tight_layout()

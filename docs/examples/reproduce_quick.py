@@ -14,6 +14,8 @@ import tempfile
 from collections import Counter
 from pathlib import Path
 
+import matplotlib.pyplot as plt
+
 from uamopt.reproduce import TINY, reproduce
 
 out = Path(os.environ.get("UAMOPT_EXAMPLE_OUT", tempfile.mkdtemp())) / "reproduce"
@@ -28,3 +30,12 @@ print(f"profile {res['profile']}: {held[True]} of {len(claims)} claims hold "
 for c in claims[:5]:
     print(f"  [{'holds' if c['holds'] else 'fails'}] {c['claim']}")
 print("files:", sorted(p.name for p in out.iterdir()))
+
+# %%
+# Fig. 10 as the command writes it
+# --------------------------------
+# (trajectories of the airborne, interference and stationary-RIS flights)
+fig, ax = plt.subplots(figsize=(9, 4))
+ax.imshow(plt.imread(out / "fig10.png"))
+ax.set_axis_off()
+fig.tight_layout()

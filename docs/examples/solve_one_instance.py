@@ -3,20 +3,20 @@
 
 P4: where to fly so that discrete phases lose nothing.
 
-Loads a problem file, builds its model once, solves it with the exact `lattice`
-backend and judges the answer by the model's own evaluation (as `uamopt solve` does).
+Loads a shipped problem by name (``p4/airborne-pi3``; a path to any TOML file works
+the same), builds its model once, solves it with the exact ``lattice`` backend and
+judges the answer by the model's own evaluation (as ``uamopt solve`` does). The figure
+shows the P4 objective over the feasible box of next positions: the lattice solver's
+point sits on one of its zero lines.
 """
 
-from pathlib import Path
+import matplotlib.pyplot as plt
+import numpy as np
 
 from uamopt import backends, formulations, scenario
 from uamopt.result import finalize
 
-try:
-    ROOT = Path(__file__).resolve().parents[2]
-except NameError:  # the docs build runs the example from docs/examples, without __file__
-    ROOT = Path.cwd().resolve().parents[1]
-sc = scenario.load(ROOT / "problems/p4/airborne-pi3.toml")
+sc = scenario.load("p4/airborne-pi3")
 model = formulations.build(sc)
 backend = backends.get("lattice", sc.family)
 res = finalize(model, backend.solve(model, dict(backend.defaults)))
@@ -26,3 +26,19 @@ print(f"{sc.name}: status {res.status.value}, objective {res.fun:.3e}, "
 print("next positions (x_RIS, x_aircraft) [m]:", res.x)
 print("capacity with pi/3 phases [Mb/s]:", model.report(res.x)["capacity_bps"] / 1e6)
 assert res.success
+
+# %%
+# The objective over the feasible box
+# -----------------------------------
+lo, hi = model.feasible_box()
+xr, xa = np.meshgrid(np.linspace(lo[0], hi[0], 200), np.linspace(lo[1], hi[1], 200))
+fun = model.objective_batch(np.column_stack([xr.ravel(), xa.ravel()])).reshape(xr.shape)
+fig, ax = plt.subplots(figsize=(6, 4.5))
+mesh = ax.pcolormesh(xr, xa, fun, shading="auto", cmap="viridis")
+fig.colorbar(mesh, ax=ax, label="P4 objective (distance to the phase lattice)")
+ax.plot(*res.x, "r*", ms=14, label="lattice solution")
+ax.plot(*model.nominal, "wo", ms=6, label="nominal next positions")
+ax.set(xlabel="x of the RIS carrier [m]", ylabel="x of the high-layer aircraft [m]",
+       title=f"{sc.name}: objective over the feasible box")
+ax.legend(loc="upper right", fontsize=8)
+fig.tight_layout()

@@ -2,7 +2,7 @@ r"""``lattice``: the exact P4 solver, a certificate of P4's global optimum.
 
 P4's objective depends on the decision only through ``J(x_r, x_a)``, and
 ``f(J) = (1/n) sum_u dist(u J, xi Z)^2`` is 0 exactly on the lattice ``J in xi Z``
-(NOTES 17). On the feasible set, which is a box ``[lr, hr] x [la, ha]`` (reach C1,
+(docs/assumptions.md A17). On the feasible set, which is a box ``[lr, hr] x [la, ha]`` (reach C1,
 forward flight C3, optional airspace end), ``J`` is strictly increasing in ``x_r``
 and strictly decreasing in ``x_a``, so its range is ``[J(lr, ha), J(hr, la)]``.
 

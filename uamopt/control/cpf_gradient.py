@@ -18,7 +18,7 @@ with
 * ``F_goal = ||s_i - s*_goal||^2`` for aircraft with a large-time-scale goal (the RIS carrier
   and the aircraft it serves), 0 otherwise.
 
-NOTES item 18 (how ``-grad F`` mixes position and velocity fields) - decision:
+docs/assumptions.md A18 (how ``-grad F`` mixes position and velocity fields) - decision:
 ``F_attr, F_repu, F_layer, F_goal`` depend on position and their negative gradient with
 respect to the aircraft's own position ``s_i`` (neighbours held fixed) is an acceleration;
 ``F_stab`` depends on velocity and its negative gradient with respect to ``v_i``,

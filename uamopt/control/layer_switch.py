@@ -6,7 +6,7 @@ State machine per aircraft (columns of :class:`uamopt.sim.state.SimState`)::
       ^                             |  separation restored: cancel               | t_ls elapsed:
       +-----------------------------+--------------------------------------------+ completion
 
-* **Trigger** (NOTES 19). An IDLE aircraft whose gap to the aircraft ahead (``d_if``) or
+* **Trigger** (docs/assumptions.md A19). An IDLE aircraft whose gap to the aircraft ahead (``d_if``) or
   behind (``d_ir``) is below ``d_safe`` requests a switch with probability ``p_ls`` if one
   side is in conflict and ``min(1, 2 p_ls)`` if both are (``rule = "text"``, the default,
   the paper's prose); ``rule = "listing"`` swaps the two (Alg. 3 as printed). The listing's

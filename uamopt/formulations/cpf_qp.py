@@ -4,7 +4,7 @@ receding-horizon QP, for a whole batch of aircraft at once.
 Per aircraft, over ``N`` steps of ``dt`` with the exact zero-order-hold double
 integrator (horizontal ``x``, vertical ``h``), decision = accelerations ``a_0..a_{N-1}``
 and the states they produce. Each field becomes a cost on the state it depends on
-(NOTES 18: the stable field on velocity, the others on position; the QP does not mix
+(docs/assumptions.md A18: the stable field on velocity, the others on position; the QP does not mix
 gradients, the dynamics link them), summed over the predicted states ``k = 1..N``:
 
 * attractive  ``w_attr (x_pre(k) - x_k - d_safe,i)^2`` (two-sided; the paper's field

@@ -3,7 +3,7 @@ r"""P1: RIS phases for one geometry (BS, RIS, high-layer aircraft), continuous.
 The paper's P1 (Sec. IV-A) maximises the capacity ``B log2(1 + SINR)`` over the phases
 ``theta_l in [0, 2 pi]``; summed over slots and aircraft it decouples into one
 problem per geometry, which is this model. Decision: the ``n = sqrt(L)`` *column*
-phases [rad] (the paper's panel repeats its rows, NOTES 5: every element of column
+phases [rad] (the paper's panel repeats its rows, docs/assumptions.md A5: every element of column
 ``u`` shares ``theta_u``; the closed form theta* has this structure too).
 
 Objective (minimised): ``fun = -log2(1 + SINR(theta))`` in bit/s/Hz, i.e. minus the
@@ -20,7 +20,7 @@ a maximum. The wrap is an exact equivalence, so the model's own bounds stay ``[0
 
 ``report(x)`` gives the capacities [bit/s] of: x itself, x rounded to the scenario's
 resolution (the paper's discrete scheme), the closed form, and the exact optimal
-discrete configuration (channel module, NOTES 9).
+discrete configuration (channel module, docs/assumptions.md A9).
 """
 
 from __future__ import annotations

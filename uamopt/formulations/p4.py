@@ -11,10 +11,10 @@ The paper's large-time-scale problem (Sec. IV-B 1a) for one slot of length
 
 with ``U_l = (l-1) mod sqrt(L)`` and, for every element, ``n_l`` the free integer
 nearest to ``U_l J / xi``: the objective is the mean squared distance of ``U_l J`` to
-the lattice ``xi Z``. Because the rows of the panel repeat (NOTES 5) the sum is
+the lattice ``xi Z``. Because the rows of the panel repeat (docs/assumptions.md A5) the sum is
 computed over the ``n = sqrt(L)`` columns: ``(1/n) sum_u dist(u J, xi Z)^2``. It is 0
 exactly when ``J`` lies in ``xi Z`` (the ``u = 1`` term already forces that, and then
-every ``u J`` is on the lattice): NOTES 17, "sequence discrete spots". When the element
+every ``u J`` is on the lattice): docs/assumptions.md A17, "sequence discrete spots". When the element
 spacing is not lambda/2, ``J`` is scaled by ``kappa/pi = 2 d_s / lambda`` so that
 ``pi J`` stays the per-column phase step of the channel module (factor 1 by default).
 

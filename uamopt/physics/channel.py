@@ -4,11 +4,11 @@ Geometry and notation
 ---------------------
 Geometry is 2-D; every position is an array ``[..., 2] = (x_m, h_m)`` and all
 functions broadcast over arbitrary leading batch dimensions (aircraft x time).
-Following the paper's text symbols (NOTES item 3): ``i`` is the low-layer aircraft
+Following the paper's text symbols (docs/assumptions.md A3): ``i`` is the low-layer aircraft
 carrying the RIS, ``k`` the high-layer aircraft served by the base station (BS).
 
-Panel (NOTES item 5)
---------------------
+Panel (docs/assumptions.md A5)
+------------------------------
 The RIS has ``L`` elements on a ``sqrt(L) x sqrt(L)`` square panel. Element ``l``
 (1-based) has column index ``U_l = (l-1) mod sqrt(L)``; the phase progression of the
 paper's array vectors runs along the columns only, so all ``sqrt(L)`` rows of a
@@ -18,8 +18,8 @@ stands for ``sqrt(L)`` identical elements (multiplicity ``sqrt(L)``).
 :func:`expand_to_elements` converts a column-form array to the per-element
 ``[..., L]`` layout (element ``l`` <- column ``(l-1) mod sqrt(L)``).
 
-Channel model (pure LoS, Rician factor dropped: NOTES item 6)
--------------------------------------------------------------
+Channel model (pure LoS, Rician factor dropped: docs/assumptions.md A6)
+-----------------------------------------------------------------------
 With ``kappa = 2 pi d_s / lambda`` (``d_s = lambda/2`` by default, so ``kappa = pi``):
 
 * direct link  ``h_BS,k = sqrt(beta / d_BS,k^alpha_bs_direct) * 10^(-extra_loss_dB/20)``
@@ -33,7 +33,7 @@ With ``kappa = 2 pi d_s / lambda`` (``d_s = lambda/2`` by default, so ``kappa = 
   The per-element cascaded term of column ``u`` is
   ``a_u = sqrt(beta^2 / (d_BS,i^a1 d_i,k^a2)) exp(+j kappa u (cos phi_BS,i - cos phi_i,k))``
   (:func:`cascaded_terms`);
-* SNR ``= |h|^2 P / sigma^2`` with ``sigma^2 = N0 + 10 log10(B)`` in dBm (NOTES 2);
+* SNR ``= |h|^2 P / sigma^2`` with ``sigma^2 = N0 + 10 log10(B)`` in dBm (docs/assumptions.md A2);
   capacity ``C = B log2(1 + SNR)`` in bit/s.
 
 Distances below ``min_distance_m`` are clamped to it (no singularity when two points
@@ -46,7 +46,7 @@ Phase schemes
   cascaded term real positive, i.e. co-phased with the real positive direct term, so by
   the triangle inequality it maximises ``|h|`` (:func:`optimal_phases`).
 * ``discrete``: nearest-point rounding of ``theta*`` onto the level set (the paper's
-  ``min (m xi pi - theta)^2``, NOTES 9) (:func:`quantize_phases`).
+  ``min (m xi pi - theta)^2``, docs/assumptions.md A9) (:func:`quantize_phases`).
 * ``fixed``: ``Theta = I`` (all phases 0) (:func:`fixed_phases`).
 * ``optimal-discrete``: the exactly optimal configuration over the discrete level set,
   by the angular sweep of :func:`max_abs_discrete_sum` (:func:`optimal_discrete_phases`).
@@ -58,8 +58,8 @@ round-off: ``2 pi / Delta`` within 1e-9 of an integer counts as that integer). W
 last gap (from ``(M-1) Delta`` back to ``2 pi``) is shorter than ``Delta``. Rounding is
 circular (nearest level on the circle).
 
-Interference (NOTES item 8; our model, the paper gives none)
-------------------------------------------------------------
+Interference (docs/assumptions.md A8; our model, the paper gives none)
+----------------------------------------------------------------------
 An interferer at ``p_I`` with power ``P_I`` reaches aircraft ``k`` (a) directly with
 power gain ``beta / d_I,k^alpha_ris_ac`` (air-to-air exponent) and (b) via the RIS,
 reflected *non-coherently* because the RIS is phased for the BS, not for the
@@ -130,8 +130,8 @@ class ChannelParams:
         alpha_bs_direct: path-loss exponent BS -> high-layer k, direct (alpha_BS,k = 2.5).
         alpha_ris_ac: path-loss exponent RIS aircraft i -> k (alpha_i,k = 2.2); also used
             for the air-to-air interference links.
-        tx_power_dbm: BS transmit power [dBm] (table says 300 dBm; NOTES 1: 30 dBm).
-        noise_psd_dbm_hz: noise power spectral density [dBm/Hz] (NOTES 2).
+        tx_power_dbm: BS transmit power [dBm] (table says 300 dBm; docs/assumptions.md A1: 30 dBm).
+        noise_psd_dbm_hz: noise power spectral density [dBm/Hz] (docs/assumptions.md A2).
         bandwidth_hz: bandwidth B [Hz] (not in the paper; 5 MHz).
         n_elements: L, number of RIS elements; must be a perfect square.
         wavelength_m: carrier wavelength [m] (default 28 GHz).
@@ -139,7 +139,7 @@ class ChannelParams:
         bs_position: BS position (x_m, h_m).
         min_distance_m: distances are clamped below this [m].
         direct_link_extra_loss_db: extra attenuation of the direct BS -> k link [dB]
-            (blockage knob for the NOTES 4 sensitivity study; 0 = paper).
+            (blockage knob for the docs/assumptions.md A4 sensitivity study; 0 = paper).
     """
 
     beta_db: float = -30.0

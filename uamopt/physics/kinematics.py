@@ -19,7 +19,7 @@ so the optimum makes it tight and ``a_y*`` is the positive root of
          = 8 H a_max^2 / (sqrt(dv^4 + 64 H^2 a_max^2) + dv^2)     (cancellation-free)
     a_x* = dv sqrt(a_y* H) / (2 H),     t_ls = 2 sqrt(H / a_y*)
 
-This *confirms* the paper's closed forms (NOTES 20); :func:`paper_layer_switch_accelerations`
+This *confirms* the paper's closed forms (docs/assumptions.md A20); :func:`paper_layer_switch_accelerations`
 keeps the literal printed expressions for comparison.  Here ``H = |h_to - h_from|``;
 the signs are generalised: ``a_x`` has the sign of ``v_to - v_from`` and the vertical
 acceleration is ``+sign(dh) a_y*`` for the first half and ``-sign(dh) a_y*`` for the

@@ -13,8 +13,8 @@ Deterministic curves
   vectorised ``n x n`` minimum (chunked over leading dimensions), no Python loop over
   grid points. :func:`horizontal_deviation` is the numeric delay bound.
 
-Stochastic model (the meaning of "load", NOTES 10, 12)
-------------------------------------------------------
+Stochastic model (the meaning of "load", docs/assumptions.md A10, A12)
+----------------------------------------------------------------------
 A load ``L`` (Mb/s) is offered as a Poisson process of fixed-size packets,
 ``lambda = L / packet_size_mb`` packets per second. Each packet of a scheme goes
 through its handshake messages (none for the control plane; RTS, CTS for the direct
@@ -49,8 +49,8 @@ for Poisson packets through a constant-rate server: every term of the same union
 bounded by ``E[e^(theta A)] e^(-theta beta)``, the series summed in closed form and the
 free parameter ``theta`` optimised on a grid. It is never below the union bound.
 
-Service models (NOTES 11)
--------------------------
+Service models (docs/assumptions.md A11)
+----------------------------------------
 ``paper``: the equations as written, data at ``min{r_RTS, r_CTS, (r_RTR,) r_data...}``
 and latency ``zeta * sum(l / r)`` over every stage including the control messages.
 ``corrected`` (default): the handshake is one-off latency, each control message adds

@@ -24,7 +24,7 @@ Vertical separation (paper eq. for ``d^V_safe``)::
 
 ``cos(gamma) > 0`` means closing, ``< 0`` opening (the value is kept signed).
 
-Defaults (NOTES item 15: the paper gives no values) are in :data:`DEFAULT_SAFETY`; see
+Defaults (docs/assumptions.md A15: the paper gives no values) are in :data:`DEFAULT_SAFETY`; see
 ``docs/safety-kinematics.md`` for the reasons.
 """
 
@@ -45,7 +45,7 @@ __all__ = [
     "layer_of_height",
 ]
 
-#: Default separation parameters (NOTES 15).  ``B``, ``b`` in m/s^2, ``t1``, ``t2`` in s,
+#: Default separation parameters (docs/assumptions.md A15).  ``B``, ``b`` in m/s^2, ``t1``, ``t2`` in s,
 #: ``c_vert`` in s.  Give d_safe = 40.1 / 72.2 / 112.3 m at 30 / 45 / 60 m/s.
 DEFAULT_SAFETY: dict[str, float] = dict(
     B=4.0,  # leader emergency deceleration, ~0.41 g
