@@ -39,7 +39,7 @@ class CpfQpPolicy:
 
     name = "qp"
 
-    def __init__(self, scenario, n_aircraft: int, backend: str = "osqp-blocks",
+    def __init__(self, scenario, n_aircraft: int, backend: str = "daqp",
                  settings: dict[str, Any] | None = None) -> None:
         from uamopt import backends
         from uamopt.formulations.cpf_qp import CpfQp
@@ -48,12 +48,14 @@ class CpfQpPolicy:
         self.model = CpfQp(scenario, int(n_aircraft))
         self.backend = backends.get(backend, "cpf_qp")
         self.settings = dict(self.backend.defaults)
-        # A policy step needs a good point, not 1e-6 optimality; looser tolerances keep the
-        # per-step cost low (warm start from the previous step does the rest).
-        # The cap bounds a step's cost when a block stalls (aircraft near v_max); such a
-        # block's point is still judged by its violation below.
-        self.settings.update({"eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False,
-                              "max_iter": 4000})
+        # ADMM (osqp, osqp-blocks): a policy step needs a good point, not 1e-6
+        # optimality; looser tolerances keep the per-step cost low (warm start from the
+        # previous step does the rest). The cap bounds a step's cost when a block stalls
+        # (aircraft near v_max); such a block's point is still judged by its violation
+        # below. daqp certifies the exact optimum at no extra cost and needs none of this.
+        if backend.startswith("osqp"):
+            self.settings.update({"eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False,
+                                  "max_iter": 4000})
         self.accept_violation = 1e-2  # [m, m/s, m/s^2]: rows are in physical units
         self.settings.update(settings or {})
         self.fallback = CpfGradientPolicy(scenario)

@@ -55,6 +55,7 @@ from uamopt.physics.safety import horizontal_safe_distance, layer_neighbours
 
 __all__ = [
     "VARS",
+    "INPUTS",
     "CpfBatch",
     "CpfQp",
     "make_batch",
@@ -65,6 +66,9 @@ __all__ = [
 VARS = ("x", "h", "vx", "vy", "ax", "ay", "sf", "sr", "ea", "ecx", "ecy", "egx", "egh")
 _V = {name: j for j, name in enumerate(VARS)}
 NV = len(VARS)
+#: The decision inputs of a block: every other variable is fixed by the dynamics or a
+#: residual row (formulations/cpf_condensed.py eliminates them).
+INPUTS = ("ax", "ay", "sf", "sr")
 _INF = np.inf
 MAX_HORIZON = 500  # beyond this a per-step QP is not what the user meant
 
@@ -435,6 +439,14 @@ class CpfQp:
         diagonal). ``P`` and ``A`` are the same objects at every step."""
         self._need_update()
         return self._P, self.q, self._A, self.l, self.u
+
+    def block_matrices(self) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+        """``(P_b, A_b)`` of one aircraft: ``P = kron(I_M, P_b)``, ``A = kron(I_M, A_b)``."""
+        return self._Pb, self._Ab
+
+    def block_inputs(self) -> list[int]:
+        """Indices in a block of the :data:`INPUTS` variables (step-major)."""
+        return [k * NV + _V[v] for v in INPUTS for k in range(self.n)]
 
     def _need_update(self) -> None:
         if self.batch is None:

@@ -1,0 +1,107 @@
+"""The condensed CPF QP and the daqp backend against OSQP on the full-space model."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uamopt import scenario
+from uamopt.backends import get
+from uamopt.errors import InputError
+from uamopt.formulations import build, cpf_qp
+from uamopt.formulations.cpf_condensed import CondensedCpf
+from uamopt.result import Status
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = sorted((ROOT / "problems" / "cpf_qp").glob("*.toml"))
+HIGH = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 200000}  # OSQP polished (default)
+
+
+def _agree(model, a, ref):
+    """The issue's bar: objective 1e-6 relative, first-step accelerations 1e-4 m/s^2."""
+    assert a.status is Status.OPTIMAL and ref.status is Status.OPTIMAL
+    assert abs(a.fun - ref.fun) <= 1e-6 * max(1.0, abs(ref.fun))
+    np.testing.assert_allclose(model.first_accelerations(a.x), model.first_accelerations(ref.x),
+                               atol=1e-4, rtol=0)
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_instances_agree_with_osqp(path):
+    m1, m2 = build(scenario.load(path)), build(scenario.load(path))
+    _agree(m1, get("daqp").solve(m1, {}), get("osqp").solve(m2, HIGH))
+
+
+@pytest.mark.parametrize(("m", "gap"), [(1, (120.0, 250.0)), (7, (120.0, 250.0)),
+                                        (40, (150.0, 300.0)), (40, (20.0, 100.0))],
+                         ids=["one", "seven", "separated", "conflict"])
+def test_random_batches_and_receding_steps(m, gap):
+    scn = scenario.default()
+    rng = np.random.default_rng(m + int(gap[0]))
+    a, b = cpf_qp.CpfQp(scn, m), cpf_qp.CpfQp(scn, m)
+    batch = cpf_qp.random_traffic(rng, scn, m, gap_m=gap)
+    slack = 0.0
+    for _ in range(3):
+        a.update(batch)
+        b.update(batch)
+        ra, rb = get("daqp").solve(a, {}), get("osqp").solve(b, HIGH)
+        _agree(a, ra, rb)
+        slack = max(slack, float(a.slacks(ra.x).max()))
+        # the next step: everyone moves by dt with the applied accelerations
+        acc = a.first_accelerations(ra.x)
+        dt = scn.time.dt_s
+        pos = batch.pos + dt * batch.vel + 0.5 * dt * dt * acc
+        vel = np.clip(batch.vel + dt * acc, [0.0, -np.inf], [scn.dynamics.v_max_mps, np.inf])
+        batch = cpf_qp.make_batch(pos, vel, batch.layer, goal=batch.goal,
+                                  consensus_range_m=scn.cpf.consensus_range_m)
+    if gap[1] <= 100.0:
+        assert slack > 1.0  # really in conflict
+    else:
+        assert slack < 1e-6
+
+
+def test_warm_working_sets_are_reused_and_certified():
+    """A repeated solve takes every aircraft from its cached working set (no DAQP call),
+    and the certified point equals DAQP's."""
+    scn = scenario.default()
+    rng = np.random.default_rng(5)
+    model = cpf_qp.CpfQp(scn, 30)
+    model.update(cpf_qp.random_traffic(rng, scn, 30, gap_m=(60.0, 250.0)))
+    cold = get("daqp").solve(model, {})
+    warm = get("daqp").solve(model, {})
+    assert cold.extras["n_daqp"] >= 1
+    assert warm.extras["n_warm"] == 30 and warm.extras["n_daqp"] == 0
+    np.testing.assert_allclose(warm.x, cold.x, atol=1e-8)
+    off = get("daqp").solve(model, {"warm_start": False})
+    assert off.extras["n_warm"] == 0 and abs(off.fun - cold.fun) <= 1e-9 * abs(cold.fun)
+
+
+def test_condensation_reproduces_the_full_space_point():
+    """Inputs of OSQP's full-space optimum, expanded by the condensed maps, give back the
+    whole point; and the condensed objective of those inputs is the model's objective."""
+    scn = scenario.default()
+    rng = np.random.default_rng(11)
+    model = cpf_qp.CpfQp(scn, 25)
+    model.update(cpf_qp.random_traffic(rng, scn, 25, gap_m=(60.0, 250.0)))
+    ref = get("osqp").solve(model, HIGH)
+    cond = CondensedCpf(model)
+    groups = cond.refresh()
+    assert 2 <= len(groups) <= 16  # leader / follower / consensus / goal patterns
+    assert sum(g.members.size for g in groups) == 25
+    X = ref.x.reshape(25, -1)
+    inputs = {gi: X[g.members][:, g.pattern.inputs] for gi, g in enumerate(groups)}
+    np.testing.assert_allclose(cond.expand(inputs), ref.x, atol=1e-7)
+    for gi, g in enumerate(groups):
+        u = inputs[gi]
+        cu = u @ g.pattern.C.T
+        assert np.all(cu <= g.up + 1e-6) and np.all(cu >= g.lo - 1e-6)
+        assert g.pattern.nu == 4 * model.n  # accelerations (2) and slacks (2) per step
+
+
+def test_bad_setting_and_family():
+    model = build(scenario.load(FILES[0]))
+    with pytest.raises(InputError, match="unknown daqp setting"):
+        get("daqp").solve(model, {"eps_abs": 1e-3})
+    with pytest.raises(InputError):
+        get("daqp", "p4")

@@ -1,0 +1,281 @@
+"""DAQP on the condensed CPF QP, with warm-started working sets, batched per pattern.
+
+The batched CPF QP (:mod:`uamopt.formulations.cpf_qp`) is condensed onto each
+aircraft's accelerations and slacks (:mod:`uamopt.formulations.cpf_condensed`); the
+aircraft of one row-type pattern share a dense Hessian ``H`` and constraint matrix
+``C``. Each aircraft keeps its *working set* ``W`` (which rows are active, at which
+bound) from the previous step. A step then goes:
+
+1. **Batched warm path.** Aircraft of one pattern with the same ``W`` share one KKT
+   matrix ``[[H, C_W'], [C_W, 0]]``; its inverse is cached per (pattern, ``W``), so
+   their solutions are one matrix product for the whole bucket. Each solution is
+   *certified*: every row within its bounds and every multiplier of the right sign
+   (``primal_tol``, ``dual_tol``), i.e. the KKT conditions of the QP hold, so the point
+   is the QP's optimum, not an approximation. Python pays once per bucket.
+2. **DAQP** (a dual active-set solver, Arnström, Bemporad & Axehill 2022) for the
+   aircraft whose working set changed, warm-started with the old ``W`` through DAQP's
+   ``sense`` flags; its final active set (signs of its multipliers) becomes the
+   aircraft's new ``W``. Where several aircraft of a pattern fail, the first one's new
+   ``W`` is tried on the others first (one product), so a cold start costs a few DAQP
+   calls per pattern, not one per aircraft.
+
+The slacks have no curvature, so ``H`` is only positive semidefinite: DAQP's automatic
+proximal regularisation handles it, and the KKT matrices are regular at every optimum
+whose active rows are independent. The result is expanded back to the full-space ``x``
+and judged by the model's own ``evaluate`` (:func:`uamopt.result.finalize`).
+docs/cpf-qp.md (Condensed form and DAQP) compares DAQP with proxsuite and the others.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from uamopt.backends import Backend, register
+from uamopt.errors import InputError
+from uamopt.result import Result, Status, finalize
+
+__all__ = ["solve", "DEFAULTS"]
+
+DEFAULTS: dict[str, Any] = {
+    "primal_tol": 1e-9,  # row violation accepted for a certified point [row units]
+    "dual_tol": 1e-9,  # multiplier sign tolerance, relative to max(1, |f|)
+    "iter_limit": 2000,  # DAQP iterations per aircraft
+    "warm_start": True,  # reuse each aircraft's working set from the previous solve
+    "max_kkt_cache": 4096,  # KKT inverses kept per pattern
+    "seed_min": 8,  # try a fresh working set on the other failures if this many are left
+}
+_BIG = 1e30  # DAQP's infinity
+
+# DAQP exit flags (docs: parameters) -> Status
+_EXIT = {1: Status.OPTIMAL, 2: Status.OPTIMAL, -1: Status.INFEASIBLE, -2: Status.NUMERICAL_ERROR,
+         -3: Status.UNBOUNDED, -4: Status.ITERATION_LIMIT, -5: Status.NUMERICAL_ERROR,
+         -6: Status.NUMERICAL_ERROR, -7: Status.TIME_LIMIT, -8: Status.ERROR}
+_SEVERITY = [Status.ERROR, Status.NUMERICAL_ERROR, Status.INFEASIBLE, Status.UNBOUNDED,
+             Status.TIME_LIMIT, Status.ITERATION_LIMIT, Status.FEASIBLE, Status.OPTIMAL]
+
+
+@dataclass
+class _State:
+    cond: Any  # CondensedCpf
+    ws: np.ndarray  # [M, mb] int8 working set over the block rows: +1 upper, -1 lower
+
+
+@dataclass
+class _Counts:
+    kkt: int = 0  # certified from the cached working set
+    seeded: int = 0  # certified from another aircraft's new working set
+    daqp: int = 0  # solved by DAQP
+    daqp_iter: int = 0
+    unverified: int = 0  # DAQP points whose working set did not certify
+    kkt_built: int = 0
+
+
+def _settings(settings: dict[str, Any] | None) -> dict[str, Any]:
+    s = dict(DEFAULTS)
+    for k, v in (settings or {}).items():
+        if k not in DEFAULTS:
+            raise InputError(f"unknown daqp setting {k!r}; known: {', '.join(sorted(DEFAULTS))}",
+                             field="settings")
+        s[k] = v
+    return s
+
+
+def _kkt(pat: Any, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(inverse KKT matrix, active rows, their signs) of working set ``w`` [nc], or None
+    if the KKT matrix is singular (dependent active rows, or a flat direction left)."""
+    act = np.flatnonzero(w)
+    nu, na = pat.nu, act.size
+    if na > nu:
+        return None
+    K = np.zeros((nu + na, nu + na))
+    K[:nu, :nu] = pat.H
+    Ca = pat.C[act]
+    K[:nu, nu:] = Ca.T
+    K[nu:, :nu] = Ca
+    try:
+        Kinv = np.linalg.inv(K)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(Kinv)) or np.abs(K @ Kinv - np.eye(nu + na)).max() > 1e-8:
+        return None
+    return Kinv, act, w[act].astype(float)
+
+
+def _certify(pat: Any, kk: tuple[np.ndarray, np.ndarray, np.ndarray], f: np.ndarray,
+             lo: np.ndarray, up: np.ndarray, s: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Solutions ``[B, nu]`` for one working set and whether each satisfies the KKT
+    conditions of its QP (rows ``[B, nc]`` bounds)."""
+    Kinv, act, sgn = kk
+    nu = pat.nu
+    bw = np.where(sgn > 0, up[:, act], lo[:, act])
+    sol = np.hstack([-f, bw]) @ Kinv  # Kinv is symmetric
+    u, lam = sol[:, :nu], sol[:, nu:]
+    cu = u @ pat.C.T
+    with np.errstate(invalid="ignore"):
+        pv = np.maximum(cu - up, lo - cu) / (1.0 + np.abs(cu))
+    ok = pv.max(axis=1, initial=-np.inf) <= s["primal_tol"]
+    scale = np.maximum(1.0, np.abs(f).max(axis=1))
+    if act.size:
+        ok &= (lam * sgn).min(axis=1) >= -s["dual_tol"] * scale
+    return u, ok
+
+
+def _hash(w: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    return (w.astype(np.int64) + 1) @ weights[: w.shape[1]]
+
+
+class _Solver:
+    def __init__(self, st: _State, s: dict[str, Any]):
+        self.st, self.s = st, s
+        self.c = _Counts()
+        self.status: list[Status] = []
+        self._w = np.random.default_rng(7).integers(1, 2**61, st.ws.shape[1], dtype=np.int64)
+
+    def kkt(self, pat: Any, w: np.ndarray) -> Any:
+        key = w.tobytes()
+        if key not in pat.kkt:
+            if len(pat.kkt) >= self.s["max_kkt_cache"]:
+                pat.kkt.clear()
+            pat.kkt[key] = _kkt(pat, w)
+            self.c.kkt_built += 1
+        return pat.kkt[key]
+
+    def group(self, g: Any) -> np.ndarray:
+        pat, s = g.pattern, self.s
+        mg, nu = g.members.size, pat.nu
+        W = self.st.ws[np.ix_(g.members, pat.ineq)] if s["warm_start"] else \
+            np.zeros((mg, pat.nc), dtype=np.int8)
+        U = np.zeros((mg, nu))
+        done = np.zeros(mg, dtype=bool)
+        # 1. buckets of equal working sets: one product each
+        h = _hash(W, self._w)
+        uniq, inv = np.unique(h, return_inverse=True)
+        for b in range(uniq.size):
+            idx = np.flatnonzero(inv == b)
+            w0 = W[idx[0]]
+            idx = idx[np.all(W[idx] == w0, axis=1)]  # exact (hash collisions stay undone)
+            kk = self.kkt(pat, w0)
+            if kk is None:
+                continue
+            u, ok = _certify(pat, kk, g.f[idx], g.lo[idx], g.up[idx], s)
+            U[idx[ok]] = u[ok]
+            done[idx[ok]] = True
+        self.c.kkt += int(done.sum())
+        # 2. DAQP for the rest; while many are left, each new working set is tried on
+        # the others first (one product), until it misses several times in a row
+        todo = np.flatnonzero(~done)
+        misses = 0
+        while todo.size:
+            i = todo[0]
+            U[i], W[i] = self.daqp(pat, g.f[i], g.lo[i], g.up[i], W[i])
+            done[i] = True
+            rest = todo[1:]
+            if rest.size >= self.s["seed_min"] and misses < 3:
+                kk = self.kkt(pat, W[i])
+                if kk is not None:
+                    u, ok = _certify(pat, kk, g.f[rest], g.lo[rest], g.up[rest], s)
+                    hit = rest[ok]
+                    U[hit], W[hit] = u[ok], W[i]
+                    done[hit] = True
+                    self.c.seeded += int(ok.sum())
+                    misses = 0 if ok.any() else misses + 1
+            todo = np.flatnonzero(~done)
+        ws = np.zeros((mg, self.st.ws.shape[1]), dtype=np.int8)
+        ws[:, pat.ineq] = W
+        self.st.ws[g.members] = ws
+        return U
+
+    def _kkt_holds(self, pat: Any, x: np.ndarray, lam: np.ndarray, f: np.ndarray,
+                   lo: np.ndarray, up: np.ndarray) -> bool:
+        """DAQP's own point and multipliers checked against the KKT conditions."""
+        cx = pat.C @ x
+        scale = max(1.0, float(np.abs(f).max()))
+        with np.errstate(invalid="ignore"):
+            pv = np.max(np.maximum(cx - up, lo - cx) / (1.0 + np.abs(cx)), initial=-np.inf)
+            # a multiplier may only push against a bound the point sits on
+            slack_up = (up - cx) > 1e-7 * (1.0 + np.abs(cx))
+            slack_lo = (cx - lo) > 1e-7 * (1.0 + np.abs(cx))
+        stat = np.abs(pat.H @ x + f + pat.C.T @ lam).max()
+        tol = self.s["dual_tol"] * scale
+        dual = np.all(lam[slack_up] <= tol) and np.all(lam[slack_lo] >= -tol)
+        return bool(pv <= 10 * self.s["primal_tol"] and stat <= 1e-7 * scale and dual)
+
+    def daqp(self, pat: Any, f: np.ndarray, lo: np.ndarray, up: np.ndarray,
+             w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        import daqp
+
+        sense = np.where(w != 0, 1 + 2 * (w < 0), 0).astype(np.int32)
+        x, _fv, flag, info = daqp.solve(
+            pat.H, f, pat.C, np.minimum(up, _BIG), np.maximum(lo, -_BIG), sense,
+            primal_tol=min(1e-6, 10 * self.s["primal_tol"]), iter_limit=int(self.s["iter_limit"]))
+        self.c.daqp += 1
+        self.c.daqp_iter += int(info["iterations"])
+        lam = np.asarray(info["lam"], dtype=float)
+        w_new = np.sign(lam).astype(np.int8)
+        st = _EXIT.get(int(flag), Status.ERROR)
+        x = np.asarray(x, dtype=float)
+        if st.success and not self._kkt_holds(pat, x, lam, f, lo, up):
+            # DAQP stops at its own (scaled) tolerance; polish: the exact KKT point of its
+            # final working set, certified like the warm path's
+            kk = self.kkt(pat, w_new)
+            if kk is not None:
+                u, ok = _certify(pat, kk, f[None], lo[None], up[None], self.s)
+                if ok[0]:
+                    return u[0], w_new
+            self.c.unverified += 1
+            st = Status.FEASIBLE
+        self.status.append(st)
+        if not np.all(np.isfinite(x)):
+            x = np.zeros_like(f)
+        return x, w_new
+
+
+def _state(model: Any) -> _State:
+    from uamopt.formulations.cpf_condensed import CondensedCpf
+
+    cache = model.solver_cache
+    st = cache.get("daqp")
+    if st is None:
+        cond = CondensedCpf(model)
+        st = cache["daqp"] = _State(cond=cond, ws=np.zeros((model.m, cond.mb), dtype=np.int8))
+    return st
+
+
+def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
+    """Solve the batched CPF QP aircraft by aircraft on its condensed form."""
+    if not (hasattr(model, "block_matrices") and hasattr(model, "solver_cache")):
+        raise InputError(f"the daqp backend solves cpf_qp models (family {model.family!r})",
+                         field="--solver")
+    s = _settings(settings)
+    model.qp()  # raises if the model has no step data yet
+    t0 = time.perf_counter()
+    st = _state(model)
+    groups = st.cond.refresh()
+    sol = _Solver(st, s)
+    inputs = {gi: sol.group(g) for gi, g in enumerate(groups)}
+    x = st.cond.expand(inputs)
+    status = min(sol.status + [Status.OPTIMAL], key=_SEVERITY.index)
+    c = sol.c
+    result = Result(
+        x=x, fun=float("nan"), status=status, nit=c.daqp_iter,
+        solve_time_s=time.perf_counter() - t0, backend="daqp", settings=s,
+        message=(f"daqp: {c.kkt} warm, {c.seeded} seeded, {c.daqp} DAQP solves, "
+                 f"{c.unverified} not certified; {len(groups)} patterns"),
+        extras=dict(n_warm=c.kkt, n_seeded=c.seeded, n_daqp=c.daqp, n_unverified=c.unverified,
+                    n_kkt_built=c.kkt_built, n_patterns=len(groups)),
+    )
+    return finalize(model, result)
+
+
+register(Backend(
+    name="daqp",
+    families=("cpf_qp",),
+    solve=solve,
+    defaults=DEFAULTS,
+    description="condensed per-aircraft CPF QP: cached working sets batched per pattern, "
+                "DAQP (dual active set) where the working set changes",
+))
