@@ -1,14 +1,24 @@
 """Time per simulated step against the number of aircraft, both policies, one run.
 
-    python benchmarks/bench_sim.py [--sizes 10,100,1000,3000] [--steps 20] [--planner none]
-                                   [--repeat 1] [--json FILE]
+    python benchmarks/bench_sim.py [--sizes 100,1000,10000] [--steps 20] [--planner none]
+                                   [--repeat 1] [--osqp-max 1000] [--main-job] [--json FILE]
 
 Traffic: N/2 aircraft in each of the low and high layers, 150 m apart (no conflicts at
-the start), airspace long enough for all. Reports the median wall time per step (the
-first step, which sets up OSQP, is excluded; with ``--repeat R`` the smallest of the R
-medians, which filters out other load on a shared machine), the slope of log(time) vs
-log(N) (1 means linear), the real-time factor (simulated seconds per wall second) and,
-for the QP policy, the steps that fell back to the gradient policy.
+the start), airspace long enough for all. Every step is the whole simulator step: RIS
+assignment and rates, neighbour search, conflict detection, layer switching (Alg. 3),
+the policy, limits, integration and the columnar log. Policies: ``gradient``, ``qp``
+(its default backend, ``daqp``) and, up to ``--osqp-max`` aircraft, ``qp/osqp-blocks``
+(the former default) on the same traffic in the same run.
+
+Reports the median wall time per step (the first step, which sets up the solvers, is
+excluded; with ``--repeat R`` the smallest of the R medians, which filters out other
+load on a shared machine, and the range of the R medians), microseconds per
+aircraft-step, the real-time factor (simulated seconds per wall second), the slope of
+log(time) vs log(N) for N >= 100 (1 means linear), the osqp-blocks / daqp ratio per N
+and, for the QP policy, the steps that fell back to the gradient policy and how the QPs
+were solved (certified from the cached working set / by DAQP). ``--main-job`` also
+times ``uamopt simulate``'s flight (paper scenario, 30 s, gradient policy, lattice
+planner) end to end, planner included.
 """
 
 from __future__ import annotations
@@ -19,6 +29,8 @@ import time
 
 import numpy as np
 
+from uamopt import scenario as scenario_mod
+from uamopt.control.cpf_qp_policy import CpfQpPolicy
 from uamopt.scenario import Scenario
 from uamopt.sim import Simulator
 
@@ -32,54 +44,96 @@ def scenario_for(n: int, steps: int) -> Scenario:
     })
 
 
+def _policy(name: str, sc: Scenario):
+    if name == "qp/osqp-blocks":
+        p = CpfQpPolicy(sc, 2 * max(1, sc.aircraft.generator.n_per_layer), backend="osqp-blocks")
+        p.name = name
+        return p
+    return name
+
+
 def bench(n: int, policy: str, steps: int, planner: str, repeat: int = 1) -> dict:
     sc = scenario_for(n, steps)
-    meds, fallbacks = [], 0
+    meds, fallbacks, info = [], 0, {}
     for _ in range(max(1, repeat)):
-        sim = Simulator(sc, policy=policy, planner=planner, seed=0)
+        sim = Simulator(sc, policy=_policy(policy, sc), planner=planner, seed=0)
         stamps: list[float] = []
         sim.run(lambda k, _n, out=stamps: out.append(time.perf_counter()))
         per_step = np.diff(stamps)[1:]  # drop the first step (solver setup)
         meds.append(float(np.median(per_step)))
         fallbacks = int(getattr(sim.policy, "n_fallbacks", 0))
+        extras = getattr(sim.policy, "last_extras", None) or {}
+        info = {k: extras[k] for k in ("n_warm", "n_seeded", "n_daqp") if k in extras}
     med = min(meds)
     return dict(n=sim.state.n, policy=policy, planner=planner, step_s=med,
-                step_s_repeats=meds, real_time_factor=sc.time.dt_s / med,
-                qp_fallbacks=fallbacks)
+                step_s_repeats=meds, us_per_aircraft_step=1e6 * med / sim.state.n,
+                real_time_factor=sc.time.dt_s / med, qp_fallbacks=fallbacks, last_step=info)
 
 
-def slopes(rows: list[dict], policy: str) -> tuple[float, float]:
-    """Slope of log t vs log N for N >= 100 (overheads no longer dominate) and for all N."""
+def slope(rows: list[dict], policy: str) -> float:
+    """Slope of log t vs log N for N >= 100 (overheads no longer dominate)."""
     ns = np.array([r["n"] for r in rows if r["policy"] == policy], float)
     ts = np.array([r["step_s"] for r in rows if r["policy"] == policy])
     big = ns >= 100
-    sl = np.polyfit(np.log(ns[big]), np.log(ts[big]), 1)[0] if big.sum() >= 2 else float("nan")
-    sl_all = np.polyfit(np.log(ns), np.log(ts), 1)[0] if ns.size >= 2 else float("nan")
-    return float(sl), float(sl_all)
+    return float(np.polyfit(np.log(ns[big]), np.log(ts[big]), 1)[0]) if big.sum() >= 2 \
+        else float("nan")
+
+
+def main_job(repeat: int) -> dict:
+    """Wall time of the main job's flight (uamopt simulate: paper preset, defaults)."""
+    sc = scenario_mod.default()
+    walls, planner = [], []
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        sim = Simulator(sc, policy="gradient", planner="lattice", seed=0)
+        log = sim.run()
+        walls.append(time.perf_counter() - t0)
+        planner.append(float(sum(s["solve_time_s"] for s in log.slots)))
+    return dict(wall_s=walls, planner_solve_s=planner, duration_s=sc.time.duration_s)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="10,100,1000,3000")
+    ap.add_argument("--sizes", default="100,1000,10000")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--planner", default="none")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--osqp-max", type=int, default=1000,
+                    help="largest N also flown with the qp policy on osqp-blocks")
+    ap.add_argument("--policies", default="gradient,qp,qp/osqp-blocks")
+    ap.add_argument("--main-job", action="store_true")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     sizes = [int(s) for s in a.sizes.split(",")]
     rows = []
-    for policy in ("gradient", "qp"):
+    for policy in a.policies.split(","):
         for n in sizes:
+            if policy == "qp/osqp-blocks" and n > a.osqp_max:
+                continue
             r = bench(n, policy, a.steps, a.planner, a.repeat)
             rows.append(r)
-            fb = f"  fallbacks {r['qp_fallbacks']}" if policy == "qp" else ""
-            print(f"{policy:8s} N={r['n']:6d}  {1e3 * r['step_s']:9.3f} ms/step  "
-                  f"real-time x{r['real_time_factor']:9.1f}{fb}", flush=True)
-        sl, sl_all = slopes(rows, policy)
-        print(f"{policy:8s} slope d log t / d log N: {sl:.2f} (N >= 100), {sl_all:.2f} (all)")
+            rep = "/".join(f"{1e3 * t:.1f}" for t in r["step_s_repeats"])
+            fb = f"  fallbacks {r['qp_fallbacks']} {r['last_step']}" if "qp" in policy else ""
+            print(f"{policy:15s} N={r['n']:6d}  {1e3 * r['step_s']:9.2f} ms/step ({rep})  "
+                  f"{r['us_per_aircraft_step']:8.2f} us/ac-step  "
+                  f"real-time x{r['real_time_factor']:8.2f}{fb}", flush=True)
+        if any(r["policy"] == policy for r in rows):
+            print(f"{policy:15s} slope d log t / d log N (N >= 100): {slope(rows, policy):.2f}")
+    by = {(r["policy"], r["n"]): r["step_s"] for r in rows}
+    for n in sizes:
+        if ("qp", n) in by and ("qp/osqp-blocks", n) in by:
+            print(f"N={n:6d}  osqp-blocks / daqp per step: "
+                  f"{by[('qp/osqp-blocks', n)] / by[('qp', n)]:.1f}x")
+    out = dict(rows=rows)
+    if a.main_job:
+        mj = main_job(a.repeat)
+        out["main_job"] = mj
+        print("main job (paper, 30 s, gradient, lattice): wall "
+              + "/".join(f"{w:.2f}" for w in mj["wall_s"]) + " s, planner solves "
+              + "/".join(f"{p:.2f}" for p in mj["planner_solve_s"]) + " s")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump(rows, f, indent=2)
+            json.dump(out, f, indent=2)
 
 
 if __name__ == "__main__":

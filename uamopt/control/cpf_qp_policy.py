@@ -62,6 +62,7 @@ class CpfQpPolicy:
         self.n_fallbacks = 0
         self.last_status = ""
         self.last_solve_time_s = 0.0
+        self.last_extras: dict[str, Any] = {}  # the last solve's Result.extras (benchmarks)
 
     def _batch(self, st):
         from uamopt.formulations.cpf_qp import CpfBatch
@@ -98,6 +99,7 @@ class CpfQpPolicy:
             a = self.model.first_accelerations(res.x) if ok else None
             self.last_status = res.status.value
             self.last_solve_time_s = res.solve_time_s
+            self.last_extras = res.extras
         except Exception as exc:  # noqa: BLE001 - one bad step must not stop the flight
             a, self.last_status = None, f"exception: {exc}"
         if a is None or not np.all(np.isfinite(a)):
