@@ -31,7 +31,7 @@ BAD = [
     ("unknown-setting", HEAD + 'backend = "pso"\n[settings]\nswarm = 3\n', "settings.swarm",
      "unknown setting"),
     ("wrong-type", HEAD + 'backend = "pso"\n[settings]\nparticles = 2.5\n',
-     "settings.particles", "expected int"),
+     "settings.particles", "valid integer"),
     ("wrong-family", HEAD + 'backend = "lattice"\nfamilies = ["p1"]\n', "families",
      "does not solve"),
     ("unknown-backend", HEAD + 'backend = "gurobi"\n', "backend", "unknown backend"),

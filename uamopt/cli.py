@@ -56,20 +56,16 @@ def _out_dir(out: Path) -> Path:
 @app.command()
 def validate(files: list[Path] = typer.Argument(..., help="Instance files (TOML).")) -> None:
     """Check instance files (or suites, with every instance they list); one line per file."""
-    from uamopt import suite
+    from uamopt.validation import check_file
 
     bad = 0
     queue = list(files)
     while queue:
         f = queue.pop(0)
         try:
-            if suite.is_suite(f):
-                members = suite.load(f)
-                typer.echo(f"{f}: suite of {len(members)} instance(s)")
-                queue[:0] = members
-                continue
-            sc = scenario_mod.load(f)
-            typer.echo(f"{f}: ok ({sc.family} '{sc.name}')")
+            what, members = check_file(f)
+            typer.echo(f"{f}: ok ({what})")
+            queue[:0] = members
         except InputError as exc:
             bad += 1
             typer.echo(str(exc), err=True)

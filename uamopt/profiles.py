@@ -11,9 +11,8 @@ A profile names a backend, the problem families it is meant for, and settings::
     particles = 100
 
 Strict: unknown top-level keys, an unknown backend, a family the backend does not
-solve, setting names the backend does not know (its ``defaults``, plus what its module
-declares in ``EXTRA_SETTINGS``, or anything when it declares
-``PASSTHROUGH_SETTINGS = True``) and settings of the wrong type are
+solve, setting names the backend does not know and settings of the wrong type or out of
+range (:mod:`uamopt.backends.settings`: names, types and ranges) are
 :class:`~uamopt.errors.InputError` naming the file and the field. Using a profile on a
 problem of a family it does not list is an InputError too (field ``families``).
 
@@ -24,12 +23,12 @@ name (its defaults), a path to a ``.toml`` profile, or a profile name found in a
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from uamopt import backends
+from uamopt.backends.settings import check_settings
 from uamopt.errors import InputError
 from uamopt.scenario import read_toml, require_schema
 
@@ -56,30 +55,6 @@ class Profile:
                              f"problems, not {family!r}", file=self.file, field="families")
 
 
-def _type_ok(value: Any, default: Any) -> bool:
-    if isinstance(default, bool):
-        return isinstance(value, bool)
-    if isinstance(default, int):
-        return isinstance(value, int) and not isinstance(value, bool)
-    if isinstance(default, float):
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if isinstance(default, str):
-        return isinstance(value, str)
-    return True
-
-
-def _setting_rules(b: backends.Backend) -> tuple[bool, frozenset[str]]:
-    """(any name accepted?, extra accepted names) declared by the backend's module.
-
-    A backend that passes settings through to its solver by the solver's own names
-    declares ``PASSTHROUGH_SETTINGS = True`` in its module; one that accepts a known
-    list of names beyond its defaults declares ``EXTRA_SETTINGS = {...}``.
-    """
-    mod = sys.modules.get(getattr(b.solve, "__module__", ""), None)
-    return (bool(getattr(mod, "PASSTHROUGH_SETTINGS", False)),
-            frozenset(getattr(mod, "EXTRA_SETTINGS", ())))
-
-
 def from_mapping(data: dict[str, Any], *, source: str = "<mapping>",
                  name: str | None = None) -> Profile:
     """Validate a parsed profile table."""
@@ -102,18 +77,7 @@ def from_mapping(data: dict[str, Any], *, source: str = "<mapping>",
         if f not in b.families:
             raise InputError(f"backend {b.name!r} does not solve {f!r} problems (it solves: "
                              f"{', '.join(b.families)})", file=source, field="families")
-    settings = data.get("settings", {})
-    if not isinstance(settings, dict):
-        raise InputError("expected a table", file=source, field="settings")
-    passthrough, extra = _setting_rules(b)
-    for key, value in settings.items():
-        if key not in b.defaults and not passthrough and key not in extra:
-            raise InputError(f"unknown setting for backend {b.name!r} (known: "
-                             f"{', '.join(sorted(b.defaults))})", file=source,
-                             field=f"settings.{key}")
-        if key in b.defaults and not _type_ok(value, b.defaults[key]):
-            raise InputError(f"expected {type(b.defaults[key]).__name__}, got {value!r}",
-                             file=source, field=f"settings.{key}")
+    settings = check_settings(b, data.get("settings", {}), file=source)
     for key in ("name", "description"):
         if key in data and not isinstance(data[key], str):
             raise InputError("expected a string", file=source, field=key)

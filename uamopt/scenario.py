@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 
 from uamopt.errors import InputError
 
@@ -30,10 +30,47 @@ else:  # pragma: no cover
 SCHEMA = "uamopt.problem/1"
 SPEED_OF_LIGHT_MPS = 299_792_458.0
 
-PosFloat = Annotated[float, Field(gt=0)]
-NonNegFloat = Annotated[float, Field(ge=0)]
-Prob = Annotated[float, Field(ge=0, le=1)]
-Point = tuple[float, float]
+# --------------------------------------------------------------- numbers and limits
+# Every number in an instance file is one of the aliases below, so the rules hold for
+# every field, present and future: finite (no NaN, no +-inf), strictly typed (a boolean
+# is not a number, 2.0 is not an integer; an integer is accepted where a real is
+# expected) and within a magnitude that the models can compute with. The limits are
+# documented in docs/limits.md (the error contract); the message of a refused value
+# names the limit.
+MAX_ABS = 1e12  # any real: metres, seconds, Hz, Mb/s, weights (1e12 m is 7 AU)
+MAX_DB = 300.0  # any level in dB / dBm: 10**(300/10) still fits a float with room
+MAX_INT = 2**53  # any integer without a limit of its own: exact as a float
+MAX_LAYERS = 64
+MAX_AIRCRAFT = 100_000  # aircraft in one instance
+MAX_STEPS = 1_000_000  # simulation steps, duration_s / dt_s
+# Work and memory of a flight grow with aircraft x steps (the trajectory log holds
+# ~20 numbers per aircraft and step: 5e7 of them are ~8 GB).
+MAX_AIRCRAFT_STEPS = 50_000_000
+MAX_HORIZON_STEPS = 500  # receding-horizon length of a CPF QP / P2 (beyond: not what was meant)
+MAX_RIS_ELEMENTS = 65_536  # a 256 x 256 panel (the paper: 64 x 64)
+# The exact P4 solver visits every phase-lattice level across the panel's steering
+# range, 4 (2 d / lambda) / xi of them (12 in the paper): at most this many.
+MAX_PHASE_LEVELS = 4_096
+MAX_GRID_POINTS = 10_000  # length of a netcalc load or delay grid, and delay / split step
+MAX_NETCALC_CELLS = 50_000_000  # union-bound table: delay lattice x backlog terms (paper: 1.2e5)
+MAX_BACKOFF_WINDOW = 2**20
+MAX_NAME = 200  # characters of a name
+MAX_TEXT = 10_000  # characters of a description
+
+Real = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_ABS, le=MAX_ABS)]
+Int = Annotated[int, Field(strict=True, ge=-MAX_INT, le=MAX_INT)]
+PosFloat = Annotated[Real, Field(gt=0)]
+NonNegFloat = Annotated[Real, Field(ge=0)]
+Prob = Annotated[Real, Field(ge=0, le=1)]
+Db = Annotated[Real, Field(ge=-MAX_DB, le=MAX_DB)]
+NonNegDb = Annotated[Db, Field(ge=0)]
+PosInt = Annotated[Int, Field(ge=1)]
+NonNegInt = Annotated[Int, Field(ge=0)]
+Seed = NonNegInt  # numpy.random.default_rng takes non-negative seeds
+Exponent = Annotated[Real, Field(gt=0, le=10)]  # path-loss exponents
+Point = tuple[Real, Real]
+Name = Annotated[str, Field(max_length=MAX_NAME)]
+Text = Annotated[str, Field(max_length=MAX_TEXT)]
 
 
 class _Section(BaseModel):
@@ -44,8 +81,8 @@ class _Section(BaseModel):
 class Layers(_Section):
     """Layer heights and expected speeds, ground first (layer index n = 0, 1, 2)."""
 
-    heights_m: tuple[float, ...] = (0.0, 100.0, 200.0)
-    speeds_mps: tuple[PosFloat, ...] = (30.0, 45.0, 60.0)
+    heights_m: Annotated[tuple[Real, ...], Field(max_length=MAX_LAYERS)] = (0.0, 100.0, 200.0)
+    speeds_mps: Annotated[tuple[PosFloat, ...], Field(max_length=MAX_LAYERS)] = (30.0, 45.0, 60.0)
 
     @model_validator(mode="after")
     def _check(self) -> Layers:
@@ -70,8 +107,8 @@ class Layers(_Section):
 
 
 class Airspace(_Section):
-    x_min_m: float = 0.0
-    x_max_m: float = 2000.0
+    x_min_m: Real = 0.0
+    x_max_m: Real = 2000.0
 
     @model_validator(mode="after")
     def _check(self) -> Airspace:
@@ -91,7 +128,7 @@ PhaseScheme = Literal["continuous", "discrete", "fixed", "optimal-discrete"]
 class Ris(_Section):
     """RIS panel: L elements on a sqrt(L) x sqrt(L) panel (docs/assumptions.md A5)."""
 
-    n_elements: Annotated[int, Field(gt=0)] = 4096
+    n_elements: Annotated[PosInt, Field(le=MAX_RIS_ELEMENTS)] = 4096
     wavelength_m: PosFloat = SPEED_OF_LIGHT_MPS / 28e9
     spacing_m: PosFloat | None = None  # None: lambda/2, as the paper substitutes
     mounting: Literal["airborne", "stationary"] = "airborne"
@@ -108,6 +145,12 @@ class Ris(_Section):
             raise ValueError("stationary_position_m: required when mounting = 'stationary'")
         if self.resolution_xi > 2.0:
             raise ValueError("resolution_xi: a resolution above 2*pi has a single level")
+        spacing = self.wavelength_m / 2 if self.spacing_m is None else self.spacing_m
+        levels = 4 * (2 * spacing / self.wavelength_m) / self.resolution_xi
+        if levels > MAX_PHASE_LEVELS:
+            raise ValueError(
+                f"resolution_xi: {levels:.3g} phase-lattice levels across the steering range "
+                f"(4 (2 d/lambda) / xi), above the limit of {MAX_PHASE_LEVELS} (docs/limits.md)")
         return self
 
     @property
@@ -116,20 +159,20 @@ class Ris(_Section):
 
 
 class Channel(_Section):
-    beta_db: float = -30.0
-    alpha_bs_ris: PosFloat = 2.0  # BS -> RIS carrier i (low layer)
-    alpha_bs_direct: PosFloat = 2.5  # BS -> high-layer aircraft k
-    alpha_ris_ac: PosFloat = 2.2  # RIS -> aircraft k
-    tx_power_dbm: float = 30.0
-    noise_psd_dbm_hz: float = -169.0
+    beta_db: Db = -30.0
+    alpha_bs_ris: Exponent = 2.0  # BS -> RIS carrier i (low layer)
+    alpha_bs_direct: Exponent = 2.5  # BS -> high-layer aircraft k
+    alpha_ris_ac: Exponent = 2.2  # RIS -> aircraft k
+    tx_power_dbm: Db = 30.0
+    noise_psd_dbm_hz: Db = -169.0
     bandwidth_hz: PosFloat = 5e6
-    direct_link_extra_loss_db: NonNegFloat = 0.0
+    direct_link_extra_loss_db: NonNegDb = 0.0
     min_distance_m: PosFloat = 1.0
 
 
 class Interference(_Section):
     position_m: Point = (800.0, 100.0)
-    power_dbm: float = 1.0
+    power_dbm: Db = 1.0
 
 
 # ------------------------------------------------------------------ safety, motion
@@ -170,7 +213,7 @@ class Cpf(_Section):
     w_goal: NonNegFloat = 0.1
     consensus_gain: NonNegFloat = 0.1
     consensus_range_m: PosFloat = 300.0
-    horizon_steps: Annotated[int, Field(ge=1)] = 10
+    horizon_steps: Annotated[PosInt, Field(le=MAX_HORIZON_STEPS)] = 10
     # CPF as a receding-horizon QP (formulations/cpf_qp.py, docs/cpf-qp.md):
     # l1 exact-penalty weight on the separation slack [cost per m per step]; it must
     # exceed the separation constraint's multiplier for the slack to be zero whenever
@@ -189,8 +232,16 @@ class Cpf(_Section):
 
 class Time(_Section):
     dt_s: PosFloat = 0.1
-    chi: Annotated[int, Field(ge=1)] = 5
+    chi: PosInt = 5
     duration_s: PosFloat = 30.0
+
+    @model_validator(mode="after")
+    def _check(self) -> Time:
+        steps = self.duration_s / self.dt_s
+        if steps > MAX_STEPS:
+            raise ValueError(f"duration_s: {steps:.3g} steps of dt_s, above the limit of "
+                             f"{MAX_STEPS:,} steps (docs/limits.md)")
+        return self
 
     @property
     def n_steps(self) -> int:
@@ -201,10 +252,10 @@ class LayerSwitching(_Section):
     enabled: bool = True
     p_ls: Prob = 0.4
     rule: Literal["text", "listing"] = "text"  # text: p_ls one side, 2 p_ls both (docs/assumptions.md A19)
-    backoff_window_initial: Annotated[int, Field(ge=1)] = 4
-    backoff_window_cap: Annotated[int, Field(ge=1)] = 32
+    backoff_window_initial: Annotated[PosInt, Field(le=MAX_BACKOFF_WINDOW)] = 4
+    backoff_window_cap: Annotated[PosInt, Field(le=MAX_BACKOFF_WINDOW)] = 32
     # Simulator choices (docs/simulator.md, layer switching):
-    min_target_layer: Annotated[int, Field(ge=0)] = 1  # the ground (0) is not a cruise layer
+    min_target_layer: NonNegInt = 1  # the ground (0) is not a cruise layer
     density_window_m: PosFloat = 500.0  # local traffic density window (+/-) for the target
     competition_range_m: PosFloat = 1000.0  # requests farther apart do not compete
     check_arrival_gap: bool = False  # True: request only if the arrival point is d_safe clear
@@ -218,26 +269,26 @@ class LayerSwitching(_Section):
 
 # -------------------------------------------------------------------------- aircraft
 class AircraftSpec(_Section):
-    x_m: float
-    layer: Annotated[int, Field(ge=0)]
+    x_m: Real
+    layer: NonNegInt
     speed_mps: PosFloat | None = None  # None: the layer's expected speed
 
 
 class AircraftGenerator(_Section):
-    n_per_layer: Annotated[int, Field(ge=0)] = 5
-    layers: tuple[int, ...] = (1, 2)
-    x0_m: float = 50.0
+    n_per_layer: Annotated[NonNegInt, Field(le=MAX_AIRCRAFT)] = 5
+    layers: Annotated[tuple[NonNegInt, ...], Field(max_length=MAX_LAYERS)] = (1, 2)
+    x0_m: Real = 50.0
     spacing_m: PosFloat = 150.0
     # 15 m (was 20): initial gaps >= 150 - 2*15 = 120 m > d_safe(60 m/s) = 112 m, so no
     # generator seed starts in conflict (with 20 m some seeds did; docs/reproduce.md).
     jitter_m: NonNegFloat = 15.0
-    seed: int = 0
+    seed: Seed = 0
 
 
 class Aircraft(_Section):
     """Either an explicit ``list`` of aircraft or a ``generator``."""
 
-    list: tuple[AircraftSpec, ...] | None = None
+    list: Annotated[tuple[AircraftSpec, ...], Field(max_length=MAX_AIRCRAFT)] | None = None
     generator: AircraftGenerator | None = None
 
     @model_validator(mode="after")
@@ -270,14 +321,14 @@ class Netcalc(_Section):
     rate_bs_ris_mbps: PosFloat = 100.0
     rate_ris_ac_mbps: PosFloat = 80.0
     zeta: NonNegFloat = 0.1
-    success_probability: Annotated[float, Field(gt=0, le=1)] = 0.9
+    success_probability: Annotated[Real, Field(gt=0, le=1)] = 0.9
     ttl_rts_s: PosFloat = 0.05
     ttl_cts_s: PosFloat = 0.05
     ttl_rtr_s: PosFloat = 0.05
     packet_size_mb: PosFloat = 1.0
-    loads_mb: tuple[PosFloat, ...] = tuple(float(x) for x in range(1, 61))
+    loads_mb: Annotated[tuple[PosFloat, ...], Field(max_length=MAX_GRID_POINTS)] = tuple(float(x) for x in range(1, 61))
     delay_target_s: PosFloat = 1.5
-    delay_grid_s: tuple[NonNegFloat, ...] = tuple(round(0.05 * k, 10) for k in range(0, 101))
+    delay_grid_s: Annotated[tuple[NonNegFloat, ...], Field(max_length=MAX_GRID_POINTS)] = tuple(round(0.05 * k, 10) for k in range(0, 101))
     split_step_s: PosFloat | None = None
     union_horizon_s: PosFloat = 60.0
 
@@ -293,6 +344,20 @@ class Netcalc(_Section):
             raise ValueError("split_step_s: larger than the delay grid")
         if self.delay_target_s > self.delay_grid_s[-1]:
             raise ValueError("delay_target_s: beyond the end of delay_grid_s")
+        from uamopt.physics.netcalc import split_step  # the step the analysis will use
+
+        step = split_step(self)
+        points = self.delay_grid_s[-1] / step
+        if points > MAX_GRID_POINTS:
+            raise ValueError(
+                f"split_step_s: {points:.3g} delay-lattice points up to delay_grid_s[-1], "
+                f"above the limit of {MAX_GRID_POINTS:,} (docs/limits.md)")
+        # The union bound tabulates (delay lattice) x (backlog terms up to the horizon).
+        cells = points * self.union_horizon_s / step
+        if cells > MAX_NETCALC_CELLS:
+            raise ValueError(
+                f"union_horizon_s: {cells:.3g} cells (delay lattice x backlog terms), above "
+                f"the limit of {MAX_NETCALC_CELLS:,} (docs/limits.md)")
         return self
 
 
@@ -304,10 +369,10 @@ class Scenario(_Section):
     """A whole instance. Defaults are the ``paper`` preset."""
 
     schema_: Literal["uamopt.problem/1"] = Field(SCHEMA, alias="schema")
-    name: str = "paper"
+    name: Name = "paper"
     family: Family = "scenario"
     preset: Literal["paper"] = "paper"
-    description: str = ""
+    description: Text = ""
     layers: Layers = Layers()
     airspace: Airspace = Airspace()
     base_station: BaseStation = BaseStation()
@@ -330,6 +395,15 @@ class Scenario(_Section):
     @model_validator(mode="after")
     def _cross(self) -> Scenario:
         n_layers = len(self.layers.heights_m)
+        n_aircraft = (len(self.aircraft.list) if self.aircraft.list is not None else
+                      self.aircraft.generator.n_per_layer * len(self.aircraft.generator.layers))
+        if n_aircraft > MAX_AIRCRAFT:
+            raise ValueError(f"aircraft: {n_aircraft:,} aircraft, above the limit of "
+                             f"{MAX_AIRCRAFT:,} (docs/limits.md)")
+        if n_aircraft * self.time.n_steps > MAX_AIRCRAFT_STEPS:
+            raise ValueError(
+                f"time.duration_s: {n_aircraft:,} aircraft x {self.time.n_steps:,} steps, "
+                f"above the limit of {MAX_AIRCRAFT_STEPS:,} aircraft-steps (docs/limits.md)")
         if self.dynamics.v_max_mps < max(self.layers.speeds_mps):
             raise ValueError("dynamics.v_max_mps: below the top layer's expected speed")
         lo, hi = self.airspace.x_min_m, self.airspace.x_max_m
@@ -433,12 +507,39 @@ def from_mapping(data: dict[str, Any], *, source: str = "<mapping>") -> Scenario
         elif ": " in msg and msg.split(": ", 1)[0].replace(".", "").replace("_", "").isalnum():
             head, rest = msg.split(": ", 1)
             path, msg = (f"{path}.{head}" if path else head), rest
+        if err["type"] not in ("value_error", "extra_forbidden", "missing"):
+            msg += f", got {shown(err.get('input'))}"
         more = len(exc.errors()) - 1
         if more:
             msg += f" (and {more} more error{'s' if more > 1 else ''})"
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
         raise InputError(msg, file=source, field=path or None) from None
+
+
+_ADAPTERS: dict[Any, TypeAdapter[Any]] = {}
+
+
+def check(kind: Any, value: Any, field: str, file: str | None = None) -> Any:
+    """``value`` validated as ``kind`` (one of the aliases above, e.g. :data:`Real`), for
+    tables the schema leaves open (a family's ``[problem]`` table): the same rules as
+    every schema field, or an :class:`InputError` naming ``field``."""
+    adapter = _ADAPTERS.get(kind)
+    if adapter is None:
+        adapter = _ADAPTERS[kind] = TypeAdapter(kind)
+    try:
+        return adapter.validate_python(value)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        sub = _field_path(err["loc"])
+        raise InputError(f"{err['msg'].removeprefix('Value error, ')}, got {shown(err.get('input'))}",
+                         file=file, field=f"{field}.{sub}" if sub else field) from None
+
+
+def shown(value: Any, limit: int = 60) -> str:
+    """A value as a message shows it: repr (control characters escaped), cut to ``limit``."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def read_toml(path: str | Path, expected: str = "a TOML file") -> dict[str, Any]:

@@ -33,8 +33,10 @@ def is_suite(path: Path) -> bool:
         return False
 
 
-def load(path: str | Path) -> list[Path]:
-    """The instance files of a suite, resolved; each must exist."""
+def load(path: str | Path, _within: tuple[Path, ...] = ()) -> list[Path]:
+    """The instance files of a suite, resolved; each must exist. A listed suite expands
+    into its own instances; a suite that lists itself, directly or through others, is
+    an error (it would never end)."""
     p = Path(path)
     data = read_toml(p, expected="a suite file (TOML)")
     require_schema(data, SCHEMA, str(p))
@@ -51,5 +53,12 @@ def load(path: str | Path) -> list[Path]:
         if not f.is_file():
             raise InputError(f"listed file {rel!r} does not exist", file=str(p),
                              field=f"files.{k}")
+        if is_suite(f):
+            chain = (*_within, p.resolve())
+            if f in chain:
+                raise InputError(f"listed suite {rel!r} lists this suite again (a cycle)",
+                                 file=str(p), field=f"files.{k}")
+            out.extend(load(f, chain))
+            continue
         out.append(f)
     return out

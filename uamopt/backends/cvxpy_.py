@@ -20,8 +20,8 @@ from uamopt.errors import InputError
 from uamopt.result import Result, Status, finalize
 
 DEFAULTS: dict[str, Any] = {"solver": "CLARABEL"}
-# Settings besides `solver` go to the chosen solver by its own names (uamopt.profiles).
-PASSTHROUGH_SETTINGS = True
+# Settings besides `solver` go to the chosen solver by its own names, only those on
+# the allow-list of uamopt.backends.settings.CVXPY_OPTIONS (none names a file).
 BIG = 1e7
 
 
@@ -73,12 +73,11 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     """Solve the model's QP through CVXPY; the compiled problem is cached on the model."""
     import cvxpy as cp
 
+    from uamopt.backends.settings import check_settings
+
     s = dict(DEFAULTS)
-    s.update(settings or {})
+    s.update(check_settings(_BACKEND, dict(settings or {})))  # the allow-list, also from Python
     solver_name = str(s.pop("solver")).upper()
-    if solver_name not in cp.installed_solvers():
-        raise InputError(f"CVXPY solver {solver_name!r} is not installed; installed: "
-                         f"{', '.join(cp.installed_solvers())}", field="settings.solver")
     if not (hasattr(model, "cvxpy_model") or hasattr(model, "qp")):
         raise InputError(f"the cvxpy backend needs a QP model (family {model.family!r})",
                          field="--solver")
@@ -113,7 +112,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     return finalize(model, result, feas_tol=1e-5)
 
 
-register(Backend(
+_BACKEND = register(Backend(
     name="cvxpy",
     families=("cpf_qp",),
     solve=solve,

@@ -10,10 +10,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
+from pydantic import StrictBool, StrictStr
 
 from uamopt.errors import InputError
 from uamopt.physics import channel as ch
+from uamopt.scenario import Int, Point, Real, check
 
 
 def channel_params_from(scenario: Any) -> ch.ChannelParams:
@@ -53,13 +54,8 @@ def interferer_from(scenario: Any) -> ch.Interferer | None:
 
 
 # ----------------------------------------------------------------- problem table
-_KINDS = {
-    "float": (int, float),
-    "int": (int,),
-    "bool": (bool,),
-    "str": (str,),
-    "point": (list, tuple),
-}
+# The same number rules as every schema field (uamopt.scenario: finite, strictly typed).
+_KINDS = {"float": Real, "int": Int, "bool": StrictBool, "str": StrictStr, "point": Point}
 
 
 def problem_table(
@@ -82,20 +78,5 @@ def problem_table(
         if key not in table:
             out[key] = default
             continue
-        v = table[key]
-        ok = isinstance(v, _KINDS[kind]) and not (kind in ("float", "int") and isinstance(v, bool))
-        if ok and kind == "point":
-            ok = len(v) == 2 and all(
-                isinstance(e, (int, float)) and not isinstance(e, bool) for e in v
-            )
-        if not ok:
-            what = {"point": "a pair of numbers [x_m, h_m]"}.get(kind, f"a {kind}")
-            raise InputError(f"expected {what}, got {v!r}", field=f"problem.{key}")
-        if kind == "float":
-            v = float(v)
-            if not np.isfinite(v):
-                raise InputError(f"must be finite, got {v!r}", field=f"problem.{key}")
-        elif kind == "point":
-            v = (float(v[0]), float(v[1]))
-        out[key] = v
+        out[key] = check(_KINDS[kind], table[key], f"problem.{key}")
     return out

@@ -52,6 +52,7 @@ from numpy.typing import ArrayLike, NDArray
 from uamopt.errors import InputError
 from uamopt.formulations._common import safety_params
 from uamopt.physics.safety import horizontal_safe_distance, layer_neighbours
+from uamopt.scenario import MAX_HORIZON_STEPS, Real, check, shown
 
 __all__ = [
     "VARS",
@@ -70,7 +71,7 @@ NV = len(VARS)
 #: residual row (formulations/cpf_condensed.py eliminates them).
 INPUTS = ("ax", "ay", "sf", "sr")
 _INF = np.inf
-MAX_HORIZON = 500  # beyond this a per-step QP is not what the user meant
+MAX_HORIZON = MAX_HORIZON_STEPS
 
 FloatArray = NDArray[np.float64]
 
@@ -676,10 +677,12 @@ PROBLEM_KEYS = {
 
 
 def _per_aircraft(value: Any, m: int, key: str) -> FloatArray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError("expected a number or a list of numbers", field=f"problem.{key}") from None
+    if not isinstance(value, (list, tuple)) and not isinstance(value, (int, float)) or (
+            isinstance(value, bool)):
+        raise InputError(f"expected a number or a list of numbers, got {shown(value)}",
+                         field=f"problem.{key}")
+    arr = np.asarray(check(Real if isinstance(value, (int, float)) else list[Real], value,
+                           f"problem.{key}"), dtype=float)
     if arr.ndim == 0:
         arr = np.full(m, float(arr))
     if arr.shape != (m,):

@@ -41,6 +41,7 @@ from uamopt.formulations._common import safety_params
 from uamopt.formulations.cpf_qp import _per_aircraft, check_horizon, check_keys
 from uamopt.physics import channel as chan
 from uamopt.physics.safety import horizontal_safe_distance
+from uamopt.scenario import Int, NonNegFloat, check
 
 PROBLEM_KEYS = {
     "horizon_steps": "number of steps N (default 10)",
@@ -90,11 +91,11 @@ def rank_pairs(x: FloatArray, layer: NDArray[np.int64], low: int, high: int
 def check_pairs(value: Any, layer: NDArray[np.int64], low: int, high: int, key: str
                 ) -> list[tuple[int, int]]:
     m = layer.size
-    try:
-        pairs = [(int(a), int(b)) for a, b in value]
-    except (TypeError, ValueError):
+    if not isinstance(value, (list, tuple)) or not all(
+            isinstance(p, (list, tuple)) and len(p) == 2 for p in value):
         raise InputError("expected a list of [low_index, high_index] pairs",
-                         field=f"problem.{key}") from None
+                         field=f"problem.{key}")
+    pairs = [(check(Int, a, f"problem.{key}"), check(Int, b, f"problem.{key}")) for a, b in value]
     for a, b in pairs:
         if not (0 <= a < m and 0 <= b < m):
             raise InputError(f"index outside 0..{m - 1}", field=f"problem.{key}")
@@ -107,10 +108,7 @@ def check_pairs(value: Any, layer: NDArray[np.int64], low: int, high: int, key: 
 
 
 def _weight(table: dict[str, Any], key: str, default: float) -> float:
-    v = table.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-        raise InputError(f"expected a non-negative number, got {v!r}", field=f"problem.{key}")
-    return float(v)
+    return float(check(NonNegFloat, table.get(key, default), f"problem.{key}"))
 
 
 def _shared_params(model: Any, scenario: Any, table: dict[str, Any]) -> None:

@@ -40,6 +40,7 @@ from uamopt.formulations.p2 import (
     rank_pairs,
 )
 from uamopt.physics.safety import horizontal_safe_distance, layer_neighbours
+from uamopt.scenario import Int, Real, check
 
 P_NAMES = ("x", "h", "vx", "vy", "h_n", "v_n", "has_pre", "x_pre", "vx_pre", "has_fol",
            "x_fol", "vx_fol", "has_partner", "ego_is_ris", "x_par", "h_par", "vx_par",
@@ -73,8 +74,8 @@ class P3Model:
             raise InputError("required: index of the optimised aircraft", field="problem.ego")
         x0, layer, v0 = scenario.initial_aircraft()
         m = x0.size
-        ego = table["ego"]
-        if isinstance(ego, bool) or not isinstance(ego, int) or not 0 <= ego < m:
+        ego = check(Int, table["ego"], "problem.ego")
+        if not 0 <= ego < m:
             raise InputError(f"expected an aircraft index 0..{m - 1}, got {ego!r}",
                              field="problem.ego")
         _shared_params(self, scenario, table)
@@ -86,12 +87,9 @@ class P3Model:
         vy0 = np.zeros(m)
         for key, arr in (("ego_height_offset_m", h0), ("ego_vertical_speed_mps", vy0)):
             if key in table:
-                val = table[key]
-                if isinstance(val, bool) or not isinstance(val, (int, float)):
-                    raise InputError("expected a number", field=f"problem.{key}")
-                arr[ego] += float(val)
+                arr[ego] += check(Real, table[key], f"problem.{key}")
         if "partner" in table:
-            part = table["partner"]
+            part = check(Int, table["partner"], "problem.partner")
             if part == -1:
                 partner = -1
             else:

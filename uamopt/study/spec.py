@@ -47,12 +47,16 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from uamopt import scenario as scenario_mod
 from uamopt.errors import InputError
-from uamopt.scenario import read_toml, require_schema
+from uamopt.scenario import PosInt, Seed, read_toml, require_schema
 
 STUDY_SCHEMA = "uamopt.study/1"
 Kind = Literal["solve", "simulate", "channel"]
 # Fields that identify an instance rather than parameterise it: sweeping them is a mistake.
 _NOT_SWEEPABLE = {"schema", "family", "preset"}
+# Cases (instances x grid points x seeds x backends x repeat) are counted from the
+# sizes before the grid is expanded (docs/limits.md).
+MAX_STUDY_CASES = 100_000
+MAX_REPEAT = 1_000
 
 
 class StudySpec(BaseModel):
@@ -66,9 +70,9 @@ class StudySpec(BaseModel):
     kind: Kind
     instances: Annotated[tuple[str, ...], Field(min_length=1)]
     grid: dict[str, tuple[Any, ...]] = Field(default_factory=dict)
-    seeds: Annotated[tuple[int, ...], Field(min_length=1)] = (0,)
+    seeds: Annotated[tuple[Seed, ...], Field(min_length=1, max_length=MAX_STUDY_CASES)] = (0,)
     backends: tuple[str, ...] = ()
-    repeat: Annotated[int, Field(ge=1)] = 1
+    repeat: Annotated[PosInt, Field(le=MAX_REPEAT)] = 1
     settings: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
 
@@ -229,11 +233,22 @@ def load_study(path: str | Path) -> Study:
         raise _validation_error(exc, src) from None
 
     _check_lists(spec, src)
+    _check_size(spec, src)
     instances = tuple(_load_instance(p.parent, label, k, src) for k, label in enumerate(spec.instances))
     _check_kind(spec, instances, src)
     _check_grid(spec, instances, src)
     sid = study_id(spec, [i.sha256 for i in instances])
     return Study(spec=spec, file=p, instances=instances, study_id=sid)
+
+
+def _check_size(spec: StudySpec, src: str) -> None:
+    n = len(spec.instances) * len(spec.seeds) * max(1, len(spec.backends)) * spec.repeat
+    for vals in spec.grid.values():
+        n *= len(vals)
+    if n > MAX_STUDY_CASES:
+        raise InputError(f"{n:,} cases (instances x grid points x seeds x backends x repeat), "
+                         f"above the limit of {MAX_STUDY_CASES:,} (docs/limits.md)",
+                         file=src, field="grid" if spec.grid else "seeds")
 
 
 def _check_lists(spec: StudySpec, src: str) -> None:
@@ -288,6 +303,7 @@ def _check_kind(spec: StudySpec, instances: tuple[Instance, ...], src: str) -> N
         raise InputError("kind = 'solve' needs at least one backend", file=src, field="backends")
     from uamopt import backends as backends_mod
     from uamopt import formulations
+    from uamopt.backends.settings import check_settings
 
     for inst in instances:
         fam = inst.scenario.family
@@ -301,11 +317,7 @@ def _check_kind(spec: StudySpec, instances: tuple[Instance, ...], src: str) -> N
         if name not in spec.backends:
             raise InputError(f"settings for {name!r}, which is not in backends",
                              file=src, field=f"settings.{name}")
-        defaults = backends_mod.get(name).defaults
-        for key in table:
-            if key not in defaults:
-                raise InputError(f"unknown setting; {name} has: {', '.join(sorted(defaults))}",
-                                 file=src, field=f"settings.{name}.{key}")
+        check_settings(backends_mod.get(name), table, file=src, prefix=f"settings.{name}")
 
 
 def _check_backends(spec: StudySpec, families: tuple[str, ...], src: str) -> None:
