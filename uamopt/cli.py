@@ -6,11 +6,15 @@ Every command that reads a file goes through :mod:`uamopt.scenario`; bad input i
 
 from __future__ import annotations
 
+import errno
+import functools
 import json
 import sys
 from pathlib import Path
+from typing import Any, NoReturn
 
 import typer
+from typer.exceptions import TyperException
 
 from uamopt import scenario as scenario_mod
 from uamopt.errors import InputError
@@ -98,7 +102,7 @@ def delay_bounds(
     file: Path | None = typer.Argument(None, help="Instance file; default: the paper preset."),
     out: Path = typer.Option(Path("out/delay-bounds"), "--out", help="Output directory."),
     quick: bool = typer.Option(False, "--quick", help="Fewer Monte-Carlo samples."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the Monte-Carlo check."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the Monte-Carlo check."),
 ) -> None:
     """Network-calculus delay bounds with a Monte-Carlo check (Fig. 8), and claims.json."""
     sc = _load(file)
@@ -115,7 +119,7 @@ def simulate(
     policy: str = typer.Option("gradient", "--policy", help="Small-time-scale policy: gradient | qp."),
     planner: str = typer.Option("lattice", "--planner", help="P4 planner: pso | lattice | ipopt | none."),
     no_switching: bool = typer.Option(False, "--no-switching", help="Disable layer switching (Alg. 3)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the run's random generator."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the run's random generator."),
     animate: bool = typer.Option(False, "--animate", help="Also write animation.gif."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr."),
 ) -> None:
@@ -167,7 +171,7 @@ def slots(
     backends: str = typer.Option("pso,lattice,ipopt", "--backends", help="Comma-separated P4 backends or profiles."),
     policy: str = typer.Option("gradient", "--policy", help="Policy that flies the aircraft: gradient | qp."),
     planner: str = typer.Option("lattice", "--planner", help="Planner that flies the aircraft."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the run."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the run."),
     quick: bool = typer.Option(False, "--quick", help="Only the first 5 s of the flight."),
 ) -> None:
     """Per-slot comparison along one flight: P4 backends per large slot, gradient vs QP per step."""
@@ -196,8 +200,8 @@ def study(
 def reproduce(
     out: Path = typer.Option(Path("out/reproduce"), "--out", help="Output directory."),
     quick: bool = typer.Option(False, "--quick", help="Fewer seeds, shorter runs (minutes)."),
-    seed: int = typer.Option(0, "--seed", help="Base seed."),
-    workers: int | None = typer.Option(None, "--workers", help="Processes for the Fig. 13 sweep."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Base seed."),
+    workers: int | None = typer.Option(None, "--workers", min=1, help="Processes for the Fig. 13 sweep."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bars on stderr."),
 ) -> None:
     """Every figure of the paper's Sec. V, report.md and claims.json, measured from our runs."""
@@ -209,13 +213,36 @@ def reproduce(
                f"({res['timing_s'].get('total', float('nan')):.0f} s)")
 
 
-def main() -> None:
-    """Entry point: run the app; bad input is one line on stderr and exit 2."""
+@functools.cache
+def command() -> Any:
+    """The click command behind the app, built once (typer builds it on every call)."""
+    return typer.main.get_command(app)
+
+
+def _fail(message: str, code: int = EXIT_INPUT) -> NoReturn:
+    print(f"uamopt: error: {' '.join(message.split())}", file=sys.stderr)
+    sys.exit(code)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point. Every failure is one line on stderr: bad input (a file, a field, an
+    option, a usage error) exit 2; the exit status of a command otherwise."""
     try:
-        app()
+        rv = command().main(args=argv, prog_name="uamopt", standalone_mode=False)
+        sys.stdout.flush()  # a full or closed stdout is reported here, not at exit
     except InputError as exc:
-        typer.echo(f"uamopt: error: {exc}", err=True)
-        sys.exit(EXIT_INPUT)
+        _fail(str(exc))
+    except typer.Abort:
+        _fail("aborted", 1)
+    except TyperException as exc:  # click's usage errors: one line, not a box
+        _fail(exc.format_message() if hasattr(exc, "format_message") else str(exc),
+              getattr(exc, "exit_code", EXIT_INPUT))
+    except OSError as exc:
+        if exc.errno == errno.EPIPE:  # the reader went away (uamopt schema | head)
+            sys.stderr.close()
+            sys.exit(1)
+        _fail(f"cannot write the output: {exc.strerror or exc}")
+    sys.exit(rv if isinstance(rv, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

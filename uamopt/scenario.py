@@ -14,11 +14,20 @@ raise :class:`uamopt.errors.InputError` naming the file and the field path.
 from __future__ import annotations
 
 import math
+import stat
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    TypeAdapter,
+    ValidationError,
+    model_validator,
+)
 
 from uamopt.errors import InputError
 
@@ -69,6 +78,7 @@ NonNegInt = Annotated[Int, Field(ge=0)]
 Seed = NonNegInt  # numpy.random.default_rng takes non-negative seeds
 Exponent = Annotated[Real, Field(gt=0, le=10)]  # path-loss exponents
 Point = tuple[Real, Real]
+Flag = StrictBool  # true / false only, not 0 / 1
 Name = Annotated[str, Field(max_length=MAX_NAME)]
 Text = Annotated[str, Field(max_length=MAX_TEXT)]
 
@@ -249,7 +259,7 @@ class Time(_Section):
 
 
 class LayerSwitching(_Section):
-    enabled: bool = True
+    enabled: Flag = True
     p_ls: Prob = 0.4
     rule: Literal["text", "listing"] = "text"  # text: p_ls one side, 2 p_ls both (docs/assumptions.md A19)
     backoff_window_initial: Annotated[PosInt, Field(le=MAX_BACKOFF_WINDOW)] = 4
@@ -258,7 +268,7 @@ class LayerSwitching(_Section):
     min_target_layer: NonNegInt = 1  # the ground (0) is not a cruise layer
     density_window_m: PosFloat = 500.0  # local traffic density window (+/-) for the target
     competition_range_m: PosFloat = 1000.0  # requests farther apart do not compete
-    check_arrival_gap: bool = False  # True: request only if the arrival point is d_safe clear
+    check_arrival_gap: Flag = False  # True: request only if the arrival point is d_safe clear
 
     @model_validator(mode="after")
     def _check(self) -> LayerSwitching:
@@ -542,24 +552,44 @@ def shown(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+MAX_FILE_BYTES = 16 * 2**20  # an input file (TOML); the largest shipped one is ~2 kB
+
+
 def read_toml(path: str | Path, expected: str = "a TOML file") -> dict[str, Any]:
     """Parse a TOML file; a missing, unreadable or malformed file is an :class:`InputError`.
 
-    ``expected`` names the kind of file in the message for a directory.
+    Only regular files are read (a FIFO would block, ``/dev/zero`` never end), at most
+    :data:`MAX_FILE_BYTES`. ``expected`` names the kind of file in the message.
     """
     p = Path(path)
-    if not p.exists():
-        raise InputError("no such file", file=str(p))
-    if p.is_dir():
-        raise InputError(f"is a directory, expected {expected}", file=str(p))
+    src = shown(str(p), 300)[1:-1] if not str(p).isprintable() else str(p)
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise InputError("not a text file (expected TOML)", file=str(p)) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML: {exc}", file=str(p)) from None
+        st = p.stat()
+    except FileNotFoundError:
+        raise InputError("no such file", file=src) from None
+    except OSError as exc:  # a name over 255 bytes, a loop of symlinks, no permission
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=src) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"is a directory, expected {expected}", file=src)
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"not a regular file, expected {expected}", file=src)
+    try:
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:  # e.g. no read permission
-        raise InputError(f"cannot read: {exc.strerror or exc}", file=str(p)) from None
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=src) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise InputError(f"larger than the limit of {MAX_FILE_BYTES // 2**20} MiB for an input "
+                         "file (docs/limits.md)", file=src)
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError("not a text file (expected TOML)", file=src) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML: {exc}", file=src) from None
+    except RecursionError:
+        raise InputError("not valid TOML here: arrays or tables nested too deeply",
+                         file=src) from None
 
 
 #: The repository's problems/, shipped inside the package (a symlink in the source tree,

@@ -16,7 +16,7 @@ import functools
 import sys
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, StrictBool, StrictStr
+from pydantic import AfterValidator, Field, StrictBool, StrictStr
 
 from uamopt.errors import InputError
 from uamopt.scenario import Int, NonNegFloat, NonNegInt, PosFloat, PosInt, Real, Seed, check, shown
@@ -26,6 +26,14 @@ MaxIter = Annotated[NonNegInt, Field(le=MAX_ITER)]
 PosIter = Annotated[PosInt, Field(le=MAX_ITER)]
 Tol = Annotated[NonNegFloat, Field(lt=1)]
 Relax = Annotated[Real, Field(gt=0, lt=2)]  # ADMM over-relaxation alpha in (0, 2)
+
+
+
+def _false_only(v: bool) -> bool:
+    if v:
+        raise ValueError("polishing is not implemented in batch-admm; only false")
+    return v
+
 
 RULES: dict[str, dict[str, Any]] = {
     "pso": {
@@ -70,7 +78,7 @@ RULES: dict[str, dict[str, Any]] = {
         "eps_rel": NonNegFloat, "max_iter": PosIter, "check_every": PosIter,
         "adaptive_rho_tolerance": Annotated[Real, Field(ge=1)], "adaptive_rho_interval": PosIter,
         "scaling": Annotated[NonNegInt, Field(le=1000)], "eps_prim_inf": NonNegFloat,
-        "polishing": Literal[False],  # polishing is not implemented in batch-admm
+        "polishing": Annotated[StrictBool, AfterValidator(_false_only)],
         "blas_threads": Annotated[NonNegInt, Field(le=1024)],
     },
 }
