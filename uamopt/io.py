@@ -7,14 +7,19 @@ old file or the new one, never a torn one.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import os
+import shutil
+import sys
 import tempfile
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
+
+from uamopt.errors import InputError
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
@@ -78,3 +83,109 @@ def _jsonable(o: Any) -> Any:
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+# ------------------------------------------------------------------ the --out folder
+_NAME_MAX = 255  # bytes of one path component on Linux, macOS and Windows file systems
+
+
+def check_out_dir(out: Path, field: str = "--out") -> Path:
+    """Check that ``out`` can be the output folder, before any work, without creating it.
+
+    Refused (:class:`InputError`): a path that exists and is not a folder, a dangling
+    symlink, a path under a file, a name over the file system's limit, and a folder
+    that cannot be written (tried by creating and removing a temporary folder in the
+    nearest existing ancestor, which also catches read-only file systems and holds for
+    root, whom permission bits do not stop).
+    """
+    out = Path(out)
+    where = dict(file=str(out), field=field)
+    for part in out.parts:  # before any system call, which would fail on it anyway
+        if len(os.fsencode(part)) > _NAME_MAX:
+            raise InputError(f"a name of {len(os.fsencode(part))} bytes, over the file "
+                             f"system's limit of {_NAME_MAX}", **where)
+    try:
+        if out.is_symlink() and not out.exists():
+            raise InputError("a dangling symlink (its target does not exist)", **where)
+        if out.exists() and not out.is_dir():
+            raise InputError("exists and is not a directory", **where)
+        probe = out
+        while not probe.exists():  # the nearest ancestor that exists
+            if probe.is_symlink():
+                raise InputError(f"{probe} is a dangling symlink", **where)
+            probe = probe.parent
+        if not probe.is_dir():
+            raise InputError(f"{probe} is a file, not a folder", **where)
+        shutil.rmtree(tempfile.mkdtemp(prefix=".uamopt-probe-", dir=probe))
+    except OSError as exc:  # a symlink loop, a read-only or full file system, permissions
+        raise InputError(f"cannot write here: {exc.strerror or exc}", **where) from None
+    return out
+
+
+def remove_if_empty(out: Path) -> None:
+    """Remove ``out`` if it is an empty folder (a run that failed before writing)."""
+    with contextlib.suppress(OSError):
+        Path(out).rmdir()
+
+
+# ------------------------------------------------------------- results vs timings
+TIMING_KEYS = ("wall_time_s", "real_time_factor", "timing_s")
+
+
+def is_timing(key: str) -> bool:
+    """Keys that hold wall-clock measurements: they differ run to run."""
+    return key in TIMING_KEYS or key.endswith("_time_s") or key.endswith("_wall_s")
+
+
+def split_timings(obj: Any) -> tuple[Any, Any]:
+    """(results, timings) of a JSON-able tree: every timing key (:func:`is_timing`)
+    moves to the second tree at the same place, so the first is the same bytes run
+    to run for the same seed. Works for any field added later that follows the
+    naming convention."""
+    if isinstance(obj, dict):
+        res: dict[str, Any] = {}
+        tim: dict[str, Any] = {}
+        for k, v in obj.items():
+            if is_timing(str(k)):
+                tim[k] = v
+                continue
+            r, t = split_timings(v)
+            res[k] = r
+            if t not in (None, {}, []):
+                tim[k] = t
+        return res, tim
+    if isinstance(obj, list):
+        pairs = [split_timings(v) for v in obj]
+        tims = [t for _, t in pairs]
+        return [r for r, _ in pairs], (tims if any(t not in (None, {}) for t in tims) else None)
+    return obj, None
+
+
+# --------------------------------------------------------------- solver chatter
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """Send everything written to standard output, including by C libraries (IPOPT,
+    OSQP, CVXPY's solvers), to standard error while the block runs: a command's own
+    output (``--json``) stays the only thing on stdout."""
+    sys.stdout.flush()
+    try:
+        fd = sys.stdout.fileno()
+        err = sys.stderr.fileno()
+    except (AttributeError, OSError, io.UnsupportedOperation):  # not a real file (tests)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+        return
+    saved = os.dup(fd)
+    try:
+        os.dup2(err, fd)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        with contextlib.suppress(OSError):
+            sys.stderr.flush()
+        with contextlib.suppress(Exception):  # C stdio buffers, before fd 1 is restored
+            import ctypes
+
+            ctypes.CDLL(None).fflush(None)
+        os.dup2(saved, fd)
+        os.close(saved)
