@@ -343,3 +343,28 @@ def test_values_are_written_as_the_fuzz_intends(tmp_path: Path) -> None:
     for g in INSTANCES:  # a shipped file written back reads back the same
         assert scenario.read_toml(write(tmp_path / g.name, scenario.read_toml(g))) == \
             scenario.read_toml(g)
+
+
+def test_accepted_values_run_without_a_traceback(tmp_path: Path) -> None:
+    """Values that validate accepts (zero, negative) must also run: `solve --json` of the
+    optimisation families ends with exit 0 or 1 and one valid JSON object, or refuses
+    with exit 2 and one line; never a traceback."""
+    ran = 0
+    for j, (f, path, kind) in enumerate(INSTANCE_CASES):
+        if f.parent.name not in ("p1", "p4", "cpf_qp", "p3") or j % 3:
+            continue
+        base = scenario.read_toml(f)
+        for label, value in (("zero", 0), ("negative", -1), ("zero-float", 0.0)):
+            bad = write(tmp_path / f"{j}-{label}.toml",
+                        put(base, path, value, kind.get("array_default")))
+            if run_cli("validate", str(bad))[0] != 0:
+                continue
+            where = f"solve {f.relative_to(ROOT)} {'.'.join(map(str, path))} = {label}"
+            code, out, err = run_cli("solve", str(bad), "--json")
+            if code == 2:
+                assert_refused(code, err, where, bad)
+                continue
+            assert code in (0, 1), f"{where}: exit {code}: {err[-500:]}"
+            json.loads(out)
+            ran += 1
+    assert ran > 20

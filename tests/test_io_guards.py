@@ -59,3 +59,33 @@ def test_stdout_to_stderr_catches_c_level_output(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout) == {"ok": 1}
     assert all(w in res.stderr for w in ("py chatter", "fd chatter", "c chatter"))
+
+
+def test_temp_files_are_recognised(tmp_path: Path) -> None:
+    from uamopt.io import TEMP_PREFIX, atomic_write, is_temp
+
+    seen: list[Path] = []
+    atomic_write(tmp_path / "study.json", lambda p: (seen.append(p), p.write_text("{}")))
+    assert seen and seen[0].name.startswith(TEMP_PREFIX) and is_temp(seen[0])
+    assert is_temp(tmp_path / ".study.json.ab12cd.json")  # an older version's name
+    assert not is_temp(tmp_path / "study.json") and not is_temp(tmp_path / "cases")
+
+
+def test_folder_lock_refuses_a_second_holder(tmp_path: Path) -> None:
+    from uamopt.io import folder_lock
+
+    code = ("import sys, time\nfrom pathlib import Path\nfrom uamopt.io import folder_lock\n"
+            "with folder_lock(Path(sys.argv[1])):\n    print('held', flush=True)\n"
+            "    time.sleep(60)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+        with pytest.raises(InputError, match=f"pid {proc.pid}"):
+            with folder_lock(tmp_path):
+                pass
+    finally:
+        proc.kill()
+        proc.wait()
+    with folder_lock(tmp_path):  # a killed holder leaves no stale lock
+        pass

@@ -21,6 +21,17 @@ from typing import Any
 
 from uamopt.errors import InputError
 
+# Temporary files of atomic_write start with this; one left by a kill is not content.
+TEMP_PREFIX = ".uamopt-tmp."
+
+
+def is_temp(path: Path) -> bool:
+    """A leftover temporary file of :func:`atomic_write` (or of an older version's
+    ``.NAME.XXXX.SUFFIX`` files) or a lock file of :func:`folder_lock`."""
+    name = Path(path).name
+    return name.startswith(TEMP_PREFIX) or name == LOCK_NAME or (
+        name.startswith(".") and name.count(".") >= 3)
+
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it into place.
@@ -29,7 +40,8 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", suffix=path.suffix,
+                               dir=path.parent)
     os.close(fd)
     try:
         write(Path(tmp))
@@ -189,3 +201,37 @@ def stdout_to_stderr() -> Iterator[None]:
             ctypes.CDLL(None).fflush(None)
         os.dup2(saved, fd)
         os.close(saved)
+
+
+# ------------------------------------------------------------------ folder lock
+LOCK_NAME = ".uamopt.lock"
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path, field: str = "--out") -> Iterator[None]:
+    """Hold an exclusive lock on ``folder`` (a lock file in it) while the block runs.
+
+    A second run into the same folder is refused at once (:class:`InputError`) instead
+    of computing everything twice. The lock is the kernel's (``fcntl.flock``): it ends
+    with the process, so a killed run leaves no stale lock behind.
+    """
+    import fcntl
+
+    folder.mkdir(parents=True, exist_ok=True)
+    fh = open(folder / LOCK_NAME, "a+")  # noqa: SIM115 - held for the whole block
+    try:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "?"
+            raise InputError(f"another uamopt run (pid {holder}) is writing into this folder; "
+                             "wait for it or choose another --out", file=str(folder),
+                             field=field) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        yield
+    finally:
+        fh.close()
