@@ -125,7 +125,7 @@ def _certify(pat: Any, kk: tuple[np.ndarray, np.ndarray, np.ndarray], f: np.ndar
 
 
 def _hash(w: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    return (w.astype(np.int64) + 1) @ weights[: w.shape[1]]
+    return w.astype(float) @ weights[: w.shape[1]]
 
 
 class _Solver:
@@ -133,7 +133,7 @@ class _Solver:
         self.st, self.s = st, s
         self.c = _Counts()
         self.status: list[Status] = []
-        self._w = np.random.default_rng(7).integers(1, 2**61, st.ws.shape[1], dtype=np.int64)
+        self._w = np.random.default_rng(7).uniform(1.0, 2.0, st.ws.shape[1])
 
     def kkt(self, pat: Any, w: np.ndarray) -> Any:
         key = w.tobytes()
@@ -147,7 +147,7 @@ class _Solver:
     def group(self, g: Any) -> np.ndarray:
         pat, s = g.pattern, self.s
         mg, nu = g.members.size, pat.nu
-        W = self.st.ws[np.ix_(g.members, pat.ineq)] if s["warm_start"] else \
+        W = self.st.ws[g.members][:, pat.ineq] if s["warm_start"] else \
             np.zeros((mg, pat.nc), dtype=np.int8)
         U = np.zeros((mg, nu))
         done = np.zeros(mg, dtype=bool)

@@ -44,8 +44,10 @@ _ZERO = 1e-14  # structural zero test on derived matrices (entries are O(dt^2) o
 def row_types(lo: FloatArray, up: FloatArray) -> NDArray[np.int8]:
     """FREE / INEQ / EQ of every row from its bounds (``[..., rows]``)."""
     eq = lo == up
-    free = np.isneginf(lo) & np.isposinf(up)
-    return np.where(eq, EQ, np.where(free, FREE, INEQ)).astype(np.int8)
+    free = (lo == -np.inf) & (up == np.inf)
+    t = eq.view(np.int8) * np.int8(EQ - INEQ) + np.int8(INEQ)
+    t[free] = FREE
+    return t
 
 
 @dataclass
@@ -116,8 +118,8 @@ class CondensedCpf:
         self.patterns: dict[bytes, Pattern] = {}
         self.groups: list[Group] = []
         self.m = int(model.m)
-        # random 63-bit weights: a pattern's hash (checked exactly against its rows)
-        self._w = np.random.default_rng(12345).integers(1, 2**62, self.mb, dtype=np.int64)
+        # random weights: a pattern's hash (every group is checked exactly against it)
+        self._w = np.random.default_rng(12345).uniform(1.0, 2.0, self.mb)
         self._is_input = np.zeros(self.nb, dtype=bool)
         self._is_input[self.inputs] = True
 
@@ -180,7 +182,7 @@ class CondensedCpf:
         lo = md.l.reshape(m, mb)
         up = md.u.reshape(m, mb)
         types = row_types(lo, up)
-        code = types.astype(np.int64) @ self._w  # wraps around: a hash, checked below
+        code = types.astype(float) @ self._w  # a hash, checked below
         uniq, inv = np.unique(code, return_inverse=True)
         order = np.argsort(inv, kind="stable")
         bounds = np.searchsorted(inv[order], np.arange(uniq.size + 1))
@@ -201,12 +203,12 @@ class CondensedCpf:
     def _group(self, types: NDArray[np.int8], mem: NDArray[np.int64], q: FloatArray,
                lo: FloatArray, up: FloatArray) -> Group:
         pat = self.pattern(types)
-        qg = q[mem]
-        bE = lo[np.ix_(mem, pat.eq)]
+        qg, log, upg = q[mem], lo[mem], up[mem]
+        bE = log[:, pat.eq]
         f = qg @ pat.T + bE @ pat.Fb.T
         shift = bE @ pat.Gb.T
-        return Group(pattern=pat, members=mem, f=f, lo=lo[np.ix_(mem, pat.ineq)] - shift,
-                     up=up[np.ix_(mem, pat.ineq)] - shift, bE=bE, qR=qg[:, pat.r_idx])
+        return Group(pattern=pat, members=mem, f=f, lo=log[:, pat.ineq] - shift,
+                     up=upg[:, pat.ineq] - shift, bE=bE, qR=qg[:, pat.r_idx])
 
     # -------------------------------------------------------------------- expand
     def expand(self, inputs: dict[int, FloatArray]) -> FloatArray:
