@@ -52,22 +52,36 @@ def _policy(name: str, sc: Scenario):
     return name
 
 
-def bench(n: int, policy: str, steps: int, planner: str, repeat: int = 1) -> dict:
+def _one(sc: Scenario, policy: str, planner: str) -> tuple[float, int, dict, int]:
+    sim = Simulator(sc, policy=_policy(policy, sc), planner=planner, seed=0)
+    stamps: list[float] = []
+    sim.run(lambda k, _n, out=stamps: out.append(time.perf_counter()))
+    per_step = np.diff(stamps)[1:]  # drop the first step (solver setup)
+    extras = getattr(sim.policy, "last_extras", None) or {}
+    info = {k: extras[k] for k in ("n_warm", "n_seeded", "n_daqp") if k in extras}
+    return float(np.median(per_step)), int(getattr(sim.policy, "n_fallbacks", 0)), info, \
+        sim.state.n
+
+
+def bench(n: int, policies: list[str], steps: int, planner: str, repeat: int = 1) -> list[dict]:
+    """Every policy at one size, interleaved within each repeat (so a change of the
+    machine's other load hits all of them alike; ratios come from the same repeats)."""
     sc = scenario_for(n, steps)
-    meds, fallbacks, info = [], 0, {}
+    meds: dict[str, list[float]] = {p: [] for p in policies}
+    last: dict[str, tuple[int, dict, int]] = {}
     for _ in range(max(1, repeat)):
-        sim = Simulator(sc, policy=_policy(policy, sc), planner=planner, seed=0)
-        stamps: list[float] = []
-        sim.run(lambda k, _n, out=stamps: out.append(time.perf_counter()))
-        per_step = np.diff(stamps)[1:]  # drop the first step (solver setup)
-        meds.append(float(np.median(per_step)))
-        fallbacks = int(getattr(sim.policy, "n_fallbacks", 0))
-        extras = getattr(sim.policy, "last_extras", None) or {}
-        info = {k: extras[k] for k in ("n_warm", "n_seeded", "n_daqp") if k in extras}
-    med = min(meds)
-    return dict(n=sim.state.n, policy=policy, planner=planner, step_s=med,
-                step_s_repeats=meds, us_per_aircraft_step=1e6 * med / sim.state.n,
-                real_time_factor=sc.time.dt_s / med, qp_fallbacks=fallbacks, last_step=info)
+        for p in policies:
+            med, fb, info, n_ac = _one(sc, p, planner)
+            meds[p].append(med)
+            last[p] = (fb, info, n_ac)
+    rows = []
+    for p in policies:
+        med = min(meds[p])
+        fb, info, n_ac = last[p]
+        rows.append(dict(n=n_ac, policy=p, planner=planner, step_s=med, step_s_repeats=meds[p],
+                         us_per_aircraft_step=1e6 * med / n_ac,
+                         real_time_factor=sc.time.dt_s / med, qp_fallbacks=fb, last_step=info))
+    return rows
 
 
 def slope(rows: list[dict], policy: str) -> float:
@@ -106,24 +120,26 @@ def main() -> None:
     a = ap.parse_args()
     sizes = [int(s) for s in a.sizes.split(",")]
     rows = []
-    for policy in a.policies.split(","):
-        for n in sizes:
-            if policy == "qp/osqp-blocks" and n > a.osqp_max:
-                continue
-            r = bench(n, policy, a.steps, a.planner, a.repeat)
+    policies = a.policies.split(",")
+    for n in sizes:
+        use = [p for p in policies if not (p == "qp/osqp-blocks" and n > a.osqp_max)]
+        for r in bench(n, use, a.steps, a.planner, a.repeat):
             rows.append(r)
             rep = "/".join(f"{1e3 * t:.1f}" for t in r["step_s_repeats"])
-            fb = f"  fallbacks {r['qp_fallbacks']} {r['last_step']}" if "qp" in policy else ""
-            print(f"{policy:15s} N={r['n']:6d}  {1e3 * r['step_s']:9.2f} ms/step ({rep})  "
+            fb = f"  fallbacks {r['qp_fallbacks']} {r['last_step']}" if "qp" in r["policy"] else ""
+            print(f"{r['policy']:15s} N={r['n']:6d}  {1e3 * r['step_s']:9.2f} ms/step ({rep})  "
                   f"{r['us_per_aircraft_step']:8.2f} us/ac-step  "
                   f"real-time x{r['real_time_factor']:8.2f}{fb}", flush=True)
-        if any(r["policy"] == policy for r in rows):
+    for policy in policies:
+        if sum(r["policy"] == policy for r in rows) >= 2:
             print(f"{policy:15s} slope d log t / d log N (N >= 100): {slope(rows, policy):.2f}")
-    by = {(r["policy"], r["n"]): r["step_s"] for r in rows}
+    rep = {(r["policy"], r["n"]): np.array(r["step_s_repeats"]) for r in rows}
     for n in sizes:
-        if ("qp", n) in by and ("qp/osqp-blocks", n) in by:
-            print(f"N={n:6d}  osqp-blocks / daqp per step: "
-                  f"{by[('qp/osqp-blocks', n)] / by[('qp', n)]:.1f}x")
+        if ("qp", n) in rep and ("qp/osqp-blocks", n) in rep:
+            ratio = rep[("qp/osqp-blocks", n)] / rep[("qp", n)]  # repeat by repeat
+            print(f"N={n:6d}  osqp-blocks / daqp per step: min-of-repeats "
+                  f"{rep[('qp/osqp-blocks', n)].min() / rep[('qp', n)].min():.1f}x, "
+                  f"per repeat {ratio.min():.1f}-{ratio.max():.1f}x")
     out = dict(rows=rows)
     if a.main_job:
         mj = main_job(a.repeat)

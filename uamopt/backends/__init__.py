@@ -29,7 +29,7 @@ class Backend:
 _REGISTRY: dict[str, Backend] = {}
 # Modules that register backends on import; imported lazily so that `uamopt --help`
 # does not pay for CasADi and CVXPY.
-_MODULES = ("ipopt_", "osqp_", "osqp_blocks_", "cvxpy_", "pso_", "lattice_", "batch_admm_", "daqp_")
+_MODULES = ("ipopt_", "osqp_", "osqp_blocks_", "cvxpy_", "pso_", "lattice_", "daqp_")
 
 
 def register(backend: Backend) -> Backend:

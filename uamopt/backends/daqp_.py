@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from uamopt.backends import Backend, register
+from uamopt.blas import blas_threads
 from uamopt.errors import InputError
 from uamopt.result import Result, Status, finalize
 
@@ -46,7 +47,8 @@ DEFAULTS: dict[str, Any] = {
     "iter_limit": 2000,  # DAQP iterations per aircraft
     "warm_start": True,  # reuse each aircraft's working set from the previous solve
     "max_kkt_cache": 4096,  # KKT inverses kept per pattern
-    "seed_min": 8,  # try a fresh working set on the other failures if this many are left
+    "seed_min": 8,
+    "blas_threads": 1,  # OpenBLAS threads during the solve (0: unchanged; uamopt.blas)  # try a fresh working set on the other failures if this many are left
 }
 _BIG = 1e30  # DAQP's infinity
 
@@ -253,11 +255,12 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     s = _settings(settings)
     model.qp()  # raises if the model has no step data yet
     t0 = time.perf_counter()
-    st = _state(model)
-    groups = st.cond.refresh()
-    sol = _Solver(st, s)
-    inputs = {gi: sol.group(g) for gi, g in enumerate(groups)}
-    x = st.cond.expand(inputs)
+    with blas_threads(int(s["blas_threads"])):
+        st = _state(model)
+        groups = st.cond.refresh()
+        sol = _Solver(st, s)
+        inputs = {gi: sol.group(g) for gi, g in enumerate(groups)}
+        x = st.cond.expand(inputs)
     status = min(sol.status + [Status.OPTIMAL], key=_SEVERITY.index)
     c = sol.c
     result = Result(
@@ -268,7 +271,8 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         extras=dict(n_warm=c.kkt, n_seeded=c.seeded, n_daqp=c.daqp, n_unverified=c.unverified,
                     n_kkt_built=c.kkt_built, n_patterns=len(groups)),
     )
-    return finalize(model, result)
+    with blas_threads(int(s["blas_threads"])):
+        return finalize(model, result)
 
 
 register(Backend(

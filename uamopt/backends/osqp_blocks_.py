@@ -5,9 +5,9 @@ The CPF QP of a batch of M aircraft is block diagonal, ``P = kron(I_M, P_b)`` an
 OSQP problem, the whole batch iterates until its slowest aircraft converges, so the
 cost per aircraft grows with M (docs/cpf-qp.md). Here each block gets its own OSQP
 object (set up once, then ``update`` + warm start), so every aircraft pays only for its
-own iterations and the cost per step is linear in M (docs/batch-admm.md measures
-this against one big OSQP problem and the numpy batch-admm backend).
-The block check is exact (:func:`uamopt.backends.batch_admm_.split_blocks`).
+own iterations and the cost per step is linear in M. The blocks come from the model
+(``block_matrices()``). It was the QP policy's solver before ``daqp``
+(docs/cpf-qp.md); ``benchmarks/bench_sim.py`` flies both in the same run.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ import numpy as np
 import scipy.sparse as sp
 
 from uamopt.backends import Backend, register
-from uamopt.backends.batch_admm_ import split_blocks
 from uamopt.backends.osqp_ import (
     DEFAULTS,
     EXTRA_SETTINGS,
@@ -51,8 +50,8 @@ def _n_blocks(model: Any) -> int:
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     """Solve each aircraft's block with its own cached OSQP object; assemble x."""
-    if not hasattr(model, "qp"):
-        raise InputError(f"the osqp-blocks backend needs a QP model (family {model.family!r})",
+    if not hasattr(model, "block_matrices"):
+        raise InputError(f"the osqp-blocks backend needs a block-diagonal QP model (family {model.family!r})",
                          field="--solver")
     s = _settings(settings)
     P, q, A, lo, up = model.qp()
@@ -66,7 +65,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     nb, mb = q.size // m, lo.size // m
     qb, lb, ub = q.reshape(m, nb), lo.reshape(m, mb), up.reshape(m, mb)
     if solvers is None:
-        Pb, Ab = split_blocks(P, A, m)
+        Pb, Ab = model.block_matrices()
         Pb = sp.triu(Pb, format="csc")
         Ab = sp.csc_matrix(Ab)
         # one factorisation per aircraft, once per model

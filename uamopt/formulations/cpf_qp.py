@@ -221,7 +221,7 @@ class CpfQp:
     """Batched CPF QP ``min 1/2 x'Px + q'x  s.t.  l <= Ax <= u`` for ``M`` aircraft.
 
     Build once (``P``, ``A`` fixed, CSC); per step call :meth:`update` with a
-    :class:`CpfBatch`, solve with a backend (``osqp``, ``osqp-blocks``, ``batch-admm``,
+    :class:`CpfBatch`, solve with a backend (``daqp``, ``osqp``, ``osqp-blocks``,
     ``cvxpy``), and read the accelerations to apply with :meth:`first_accelerations`.
     """
 
