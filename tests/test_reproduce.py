@@ -79,6 +79,10 @@ def test_reproduce_writes_every_file(tmp_path: Path) -> None:
 
     again = run(study, tmp_path / "fig13" / "results", workers=1, progress=False)
     assert again.n_run == 0 and again.n_skipped == again.n_cases == 8
+    # every column and key it wrote is in the data dictionary (docs/outputs.md)
+    from outputs_dictionary import undocumented
+
+    assert undocumented(tmp_path) == [], "document these in docs/outputs.md"
 
 
 # ------------------------------------------------------------- Fig. 8 + abstract
