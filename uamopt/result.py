@@ -75,6 +75,22 @@ class Result:
     def success(self) -> bool:
         return self.status.success
 
+    # scipy's OptimizeResult is a dict: ``res["x"]``, ``"fun" in res``, ``res.keys()``
+    _KEYS = ("x", "fun", "success", "status", "message", "nit", "solve_time_s", "backend",
+             "settings", "max_violation", "extras")
+
+    def keys(self) -> tuple[str, ...]:
+        """The names ``res[...]`` accepts (scipy ``OptimizeResult`` style)."""
+        return self._KEYS
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in self._KEYS:
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._KEYS
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "backend": self.backend,

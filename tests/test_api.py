@@ -1,0 +1,26 @@
+"""The Python API as a user meets it: results read like scipy's, instances by name."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uamopt import backends, formulations, scenario
+from uamopt.result import Result, Status, finalize
+
+
+def _solve(name: str, solver: str) -> Result:
+    sc = scenario.load(name)
+    model = formulations.build(sc)
+    b = backends.get(solver, sc.family)
+    return finalize(model, b.solve(model, dict(b.defaults)))
+
+
+def test_result_is_subscriptable_like_optimize_result() -> None:
+    res = _solve("p4/airborne-pi3", "lattice")
+    assert res["status"] is Status.OPTIMAL and res["success"] is True
+    np.testing.assert_array_equal(res["x"], res.x)
+    assert res["fun"] == res.fun and "max_violation" in res and "nope" not in res
+    assert {k: res[k] for k in res.keys()}["backend"] == "lattice"
+    with pytest.raises(KeyError):
+        res["nope"]
