@@ -24,3 +24,20 @@ def test_result_is_subscriptable_like_optimize_result() -> None:
     assert {k: res[k] for k in res.keys()}["backend"] == "lattice"
     with pytest.raises(KeyError):
         res["nope"]
+
+
+@pytest.mark.parametrize("profile", ["cvxpy", "cvxpy-clarabel", "cvxpy-osqp"])
+def test_shipped_cvxpy_profiles_solve_to_optimality_without_warnings(profile: str) -> None:
+    """A shipped profile must not ask for more than its solver attains (Clarabel at
+    tol_feas = 1e-10 stopped 'almost solved': optimal_inaccurate and a raw UserWarning)."""
+    import warnings
+
+    from uamopt import profiles
+
+    sc = scenario.load("cpf_qp/paper")
+    model = formulations.build(sc)
+    b, settings, _ = profiles.resolve(profile, sc.family)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = finalize(model, b.solve(model, settings))
+    assert res.status is Status.OPTIMAL, res.message
