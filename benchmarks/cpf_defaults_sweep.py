@@ -27,9 +27,9 @@ import time
 import numpy as np
 
 from uamopt import scenario as S
-from uamopt.metrics import summary
 from uamopt.physics.safety import layer_neighbours
 from uamopt.sim import Simulator
+from uamopt.sim.metrics import summary
 
 
 def _sc(w_attr: float, w_goal: float, seed: int, dense: bool = False) -> S.Scenario:

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from test_fuzz_inputs import assert_refused, run_cli
 
-from uamopt import scenario
+from uamopt import _toml, scenario
 from uamopt.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -178,7 +178,7 @@ def test_awkward_input_paths(tmp_path: Path) -> None:
 
 
 def test_input_size_limit(tmp_path: Path) -> None:
-    f = _file(tmp_path, S + "#" * (scenario.MAX_FILE_BYTES + 1) + "\n")
+    f = _file(tmp_path, S + "#" * (_toml.MAX_FILE_BYTES + 1) + "\n")
     _refused(tmp_path, ["validate", str(f)], f, "limit")
 
 
@@ -244,7 +244,7 @@ def test_limits_page_states_every_limit() -> None:
     from uamopt.study import spec
 
     page = (ROOT / "docs" / "limits.md").read_text()
-    for mod in (scenario, spec, settings):
+    for mod in (_toml, scenario, spec, settings):
         for name in dir(mod):
             if not name.startswith("MAX_"):
                 continue

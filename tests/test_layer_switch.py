@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from uamopt.control.layer_switch import LayerSwitcher, count_within, trigger_probability
+from uamopt.fleet import IDLE, PENDING, SWITCHING, initial_state
+from uamopt.params import d_safe_of
 from uamopt.scenario import Scenario
-from uamopt.sim.state import IDLE, PENDING, SWITCHING, d_safe_of, initial_state
 
 SC = Scenario()
 
@@ -37,9 +38,7 @@ def _state_two_in_conflict():
 
 
 def _conf(st, sc):
-    from uamopt.control.cpf_gradient import effective_layers
-    from uamopt.physics.safety import conflicts
-    from uamopt.sim.state import d_safe_of
+    from uamopt.physics.safety import conflicts, effective_layers
 
     return conflicts(st.pos[:, 0], effective_layers(st.layer, st.in_layer),
                      d_safe_of(st.vel[:, 0], sc))

@@ -1,11 +1,11 @@
-"""IPR and friends on synthetic traces computed by hand (uamopt.metrics)."""
+"""IPR and friends on synthetic traces computed by hand (uamopt.sim.metrics)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from uamopt import metrics
+from uamopt.sim import metrics
 
 
 def _trace():

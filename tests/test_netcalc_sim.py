@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from uamopt.netcalc_sim import clopper_pearson, simulate, wilson_interval
 from uamopt.physics.netcalc import METHODS, SCHEMES, scheme_bounds
+from uamopt.physics.netcalc_mc import clopper_pearson, simulate, wilson_interval
 from uamopt.scenario import default
 
 LOADS = np.array([5.0, 15.0, 18.0, 19.0, 30.0, 38.0, 39.5, 60.0, 76.0])
@@ -60,7 +60,7 @@ def test_wilson_interval() -> None:
 
 
 def test_write_delay_bounds_quick(tmp_path) -> None:
-    from uamopt.delay_report import write_delay_bounds
+    from uamopt.report.delay import write_delay_bounds
 
     out = write_delay_bounds(default(), tmp_path / "out", quick=True, seed=1)
     names = {p.name for p in (tmp_path / "out").iterdir()}

@@ -1,4 +1,4 @@
-"""Per-slot comparison (uamopt.study.per_slot, uamopt.per_slot_cmd)."""
+"""Per-slot comparison (uamopt.study.per_slot, uamopt.cli.slots)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 from uamopt import scenario as scenario_mod
 from uamopt.cli import app
+from uamopt.cli.slots import run_per_slot
 from uamopt.formulations.cpf_qp import CpfQp, make_batch
-from uamopt.per_slot_cmd import run_per_slot
 from uamopt.study import per_slot as ps
 
 P4_BACKENDS = ["pso", "lattice", "ipopt"]
@@ -201,11 +201,12 @@ def test_cli_function_writes_everything(tmp_path: Path, capsys) -> None:
 @pytest.mark.parametrize("kw", [dict(backends=["pso", "nope"]), dict(backends=["osqp"]),
                                 dict(backends=[]), dict(policy="nope"),
                                 dict(planner="nope")])
-def test_bad_input_writes_nothing(tmp_path: Path, capsys, kw) -> None:
-    args = dict(backends=["lattice"], policy="gradient", planner="lattice", seed=0, quick=True)
+def test_bad_input_writes_nothing(tmp_path: Path, capsys, kw, uamopt) -> None:
+    args = dict(backends=["lattice"], policy="gradient", planner="lattice")
     args.update(kw)
     out = tmp_path / "never"
-    assert run_per_slot(None, out, **args) == 2
+    assert uamopt("slots", "--out", out, "--backends", ",".join(args["backends"]), "--policy",
+                  args["policy"], "--planner", args["planner"], "--seed", 0, "--quick") == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("uamopt: error:") and "\n" not in err
     assert not out.exists()

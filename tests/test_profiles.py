@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from uamopt import backends, profiles
+from uamopt import backends
+from uamopt.backends import profiles
 from uamopt.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -13,8 +13,9 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-from uamopt import reproduce as R
+from uamopt.report import reproduce as RR
 from uamopt.scenario import SCHEMA, Scenario, from_mapping
+from uamopt.study import reproduce as R
 from uamopt.study.spec import apply_overrides, instance_mapping
 
 
@@ -50,7 +51,7 @@ def _assert_all_change(base: list[dict], pert: dict[str, list[dict]], plan: dict
 
 # ------------------------------------------------------------------------ files
 def test_reproduce_writes_every_file(tmp_path: Path) -> None:
-    res = R.reproduce(tmp_path, quick=True, profile=R.TINY, workers=1, progress=False)
+    res = RR.reproduce(tmp_path, quick=True, profile=R.TINY, workers=1, progress=False)
     for f in R.FIGURES:
         assert (tmp_path / f).is_file() and (tmp_path / f).stat().st_size > 1000, f
     report = (tmp_path / "report.md").read_text()
@@ -87,15 +88,15 @@ def test_reproduce_writes_every_file(tmp_path: Path) -> None:
 
 # ------------------------------------------------------------- Fig. 8 + abstract
 def test_fig8_claims_are_computed(tmp_path: Path) -> None:
-    base = R.fig8_claims(_sc(), tmp_path / "a", quick=True, seed=0)
-    pert = {"packet": R.fig8_claims(_sc(**{"netcalc.packet_size_mb": 1.25}), tmp_path / "b",
+    base = RR.fig8(_sc(), tmp_path / "a", quick=True, seed=0)
+    pert = {"packet": RR.fig8(_sc(**{"netcalc.packet_size_mb": 1.25}), tmp_path / "b",
                                     quick=True, seed=0)}
     _assert_all_change(base, pert, {"": "packet"})
 
 
 def test_fig8_abstract_claim_follows_fig8(tmp_path: Path) -> None:
     """Cheap default-run check: the abstract's 40 % is the Fig. 8 measurement."""
-    claims = R.fig8_claims(_sc(), tmp_path, quick=True, seed=0)
+    claims = RR.fig8(_sc(), tmp_path, quick=True, seed=0)
     m = _by_claim(claims)
     forty = next(k for k in m if "40 % above" in k)
     assert m["Abstract: the communication load of the proposed scheme is 40 % higher"] == m[forty]
@@ -159,7 +160,7 @@ def test_fig13_claims_are_computed(tmp_path: Path) -> None:
 
 
 def test_fig13_fleet_is_conflict_free_and_denser() -> None:
-    from uamopt.sim.state import initial_state
+    from uamopt.fleet import initial_state
 
     sc = _sc()
     prev = None

@@ -135,7 +135,7 @@ def test_entry_point_exit_status_two_no_traceback(tmp_path: Path) -> None:
 
 
 def test_suite_lists_every_optimisation_instance(tmp_path: Path) -> None:
-    from uamopt import suite
+    from uamopt.study import suite
 
     listed = set(suite.load(ROOT / "problems/suites/all.toml"))
     families = ("p1", "p2", "p3", "p4", "cpf_qp")

@@ -155,7 +155,7 @@ def test_fifty_per_layer_runs_to_the_end(policy) -> None:
 
 
 def test_write_simulation_files(tmp_path) -> None:
-    from uamopt.sim_report import write_simulation
+    from uamopt.report.simulate import write_simulation
 
     m = write_simulation(_sc(time={"duration_s": 3.0}), tmp_path, planner="lattice",
                          progress=False)

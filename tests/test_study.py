@@ -18,10 +18,10 @@ from pathlib import Path
 
 import pytest
 
+from uamopt.cli.study import run_study
 from uamopt.errors import InputError
 from uamopt.study import TIMING_COLUMNS, expand, load_study, run
-from uamopt.study.sweep import CASE_DELAY_ENV
-from uamopt.study_cmd import run_study
+from uamopt.study.kinds import CASE_DELAY_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -111,7 +111,7 @@ def test_killed_study_resumes_without_recomputing(tmp_path: Path,
                                                   reference: tuple[Path, Path]) -> None:
     f = write_study(tmp_path / "spec")
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "uamopt.study_cmd", str(f), "--out", str(out),
+    cmd = [sys.executable, "-m", "uamopt.cli", "study", str(f), "--out", str(out),
            "--workers", "2", "--no-progress"]
     env = {**os.environ, CASE_DELAY_ENV: "0.8"}  # slow cases so the kill lands mid-run
     proc = subprocess.Popen(cmd, env=env, start_new_session=True,
@@ -275,7 +275,7 @@ def test_bad_study_file_is_one_clear_line(tmp_path: Path, name: str, edit: tuple
 
 def test_command_prints_one_line_and_exits_2(tmp_path: Path) -> None:
     f = write_study(tmp_path, xi="[]")
-    proc = subprocess.run([sys.executable, "-m", "uamopt.study_cmd", str(f), "--out",
+    proc = subprocess.run([sys.executable, "-m", "uamopt.cli", "study", str(f), "--out",
                            str(tmp_path / "out")], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"uamopt: error: {f}: grid.ris.resolution_xi: " \
@@ -308,10 +308,6 @@ def test_solve_kind_on_p4_local_equals_local_cluster(tmp_path: Path) -> None:
 
 
 def test_simulate_kind_gives_metrics(tmp_path: Path) -> None:
-    from uamopt.study.sweep import simulator
-
-    if simulator() is None:
-        pytest.skip("the simulator is not in the tree yet")
     (tmp_path / "sim.toml").write_text(INSTANCE.replace("5.0", "2.0")
                                        + "[aircraft.generator]\nn_per_layer = 2\n")
     spec = tmp_path / "s.toml"

@@ -1,3 +1,5 @@
 """uamopt: RIS-aided trajectory optimisation in layered Urban Air Mobility."""
 
-__version__ = "0.1.0"
+from uamopt._version import __version__
+
+__all__ = ["__version__"]

@@ -13,6 +13,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+#: The one feasibility tolerance: a point whose model violation exceeds it is not a success.
+FEAS_TOL = 1e-6
+
 
 class Status(enum.Enum):
     """Backend-independent outcome. Each backend maps its own codes onto these."""
@@ -105,7 +108,7 @@ class Result:
         }
 
 
-def finalize(model: Model, result: Result, feas_tol: float = 1e-6) -> Result:
+def finalize(model: Model, result: Result, feas_tol: float = FEAS_TOL) -> Result:
     """Recompute objective and violation from the model; demote a claimed success
     whose point violates the constraints beyond ``feas_tol``."""
     fun, viol = model.evaluate(np.asarray(result.x, dtype=float))

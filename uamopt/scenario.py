@@ -14,8 +14,6 @@ raise :class:`uamopt.errors.InputError` naming the file and the field path.
 from __future__ import annotations
 
 import math
-import stat
-import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -29,12 +27,8 @@ from pydantic import (
     model_validator,
 )
 
+from uamopt._toml import field_path, input_error, read_toml, require_schema, shown
 from uamopt.errors import InputError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 SCHEMA = "uamopt.problem/1"
 SPEED_OF_LIGHT_MPS = 299_792_458.0
@@ -488,43 +482,13 @@ def default() -> Scenario:
     return Scenario()
 
 
-def _field_path(loc: tuple[Any, ...]) -> str:
-    return ".".join(str(p) for p in loc if not str(p).startswith("function-"))
-
-
-def require_schema(data: dict[str, Any], expected: str, source: str) -> None:
-    """The file's schema line must name ``expected`` (every uamopt TOML file has one)."""
-    if "schema" not in data:
-        raise InputError(f"missing schema line, expected schema = \"{expected}\"",
-                         file=source, field="schema")
-    if data["schema"] != expected:
-        raise InputError(f"unknown schema {data['schema']!r}, expected schema = \"{expected}\"",
-                         file=source, field="schema")
-
-
 def from_mapping(data: dict[str, Any], *, source: str = "<mapping>") -> Scenario:
     """Validate a mapping (already parsed TOML) into a frozen Scenario."""
     require_schema(data, SCHEMA, source)
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        path = _field_path(err["loc"])
-        msg = err["msg"].removeprefix("Value error, ")
-        # Cross-field messages carry their own field path before the first colon.
-        if ": " in msg and not path:
-            path, msg = msg.split(": ", 1)
-        elif ": " in msg and msg.split(": ", 1)[0].replace(".", "").replace("_", "").isalnum():
-            head, rest = msg.split(": ", 1)
-            path, msg = (f"{path}.{head}" if path else head), rest
-        if err["type"] not in ("value_error", "extra_forbidden", "missing"):
-            msg += f", got {shown(err.get('input'))}"
-        more = len(exc.errors()) - 1
-        if more:
-            msg += f" (and {more} more error{'s' if more > 1 else ''})"
-        if err["type"] == "extra_forbidden":
-            msg = "unknown key"
-        raise InputError(msg, file=source, field=path or None) from None
+        raise input_error(exc, source) from None
 
 
 _ADAPTERS: dict[Any, TypeAdapter[Any]] = {}
@@ -541,55 +505,9 @@ def check(kind: Any, value: Any, field: str, file: str | None = None) -> Any:
         return adapter.validate_python(value)
     except ValidationError as exc:
         err = exc.errors()[0]
-        sub = _field_path(err["loc"])
+        sub = field_path(err["loc"])
         raise InputError(f"{err['msg'].removeprefix('Value error, ')}, got {shown(err.get('input'))}",
                          file=file, field=f"{field}.{sub}" if sub else field) from None
-
-
-def shown(value: Any, limit: int = 60) -> str:
-    """A value as a message shows it: repr (control characters escaped), cut to ``limit``."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-MAX_FILE_BYTES = 16 * 2**20  # an input file (TOML); the largest shipped one is ~2 kB
-
-
-def read_toml(path: str | Path, expected: str = "a TOML file") -> dict[str, Any]:
-    """Parse a TOML file; a missing, unreadable or malformed file is an :class:`InputError`.
-
-    Only regular files are read (a FIFO would block, ``/dev/zero`` never end), at most
-    :data:`MAX_FILE_BYTES`. ``expected`` names the kind of file in the message.
-    """
-    p = Path(path)
-    src = shown(str(p), 300)[1:-1] if not str(p).isprintable() else str(p)
-    try:
-        st = p.stat()
-    except FileNotFoundError:
-        raise InputError("no such file", file=src) from None
-    except OSError as exc:  # a name over 255 bytes, a loop of symlinks, no permission
-        raise InputError(f"cannot read: {exc.strerror or exc}", file=src) from None
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"is a directory, expected {expected}", file=src)
-    if not stat.S_ISREG(st.st_mode):
-        raise InputError(f"not a regular file, expected {expected}", file=src)
-    try:
-        with p.open("rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:  # e.g. no read permission
-        raise InputError(f"cannot read: {exc.strerror or exc}", file=src) from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise InputError(f"larger than the limit of {MAX_FILE_BYTES // 2**20} MiB for an input "
-                         "file (docs/limits.md)", file=src)
-    try:
-        return tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise InputError("not a text file (expected TOML)", file=src) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML: {exc}", file=src) from None
-    except RecursionError:
-        raise InputError("not valid TOML here: arrays or tables nested too deeply",
-                         file=src) from None
 
 
 #: The repository's problems/, shipped inside the package (a symlink in the source tree,

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from uamopt.reproduce import TINY, reproduce
+from uamopt.report.reproduce import reproduce
+from uamopt.study.reproduce import TINY
 
 out = Path(os.environ.get("UAMOPT_EXAMPLE_OUT", tempfile.mkdtemp())) / "reproduce"
 # workers=1: one process. The command uses a pool of worker processes (spawned), which a

@@ -15,7 +15,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 from uamopt import scenario
-from uamopt.sim_report import write_simulation
+from uamopt.report.simulate import write_simulation
 
 sc = scenario.from_mapping({"schema": scenario.SCHEMA, "time": {"duration_s": 10.0}})
 out = Path(os.environ.get("UAMOPT_EXAMPLE_OUT", tempfile.mkdtemp())) / "simulate"

@@ -35,7 +35,7 @@ DEFAULTS: dict[str, Any] = {
     "verbose": False,
 }
 
-# Every other OSQP setting is accepted by its OSQP name (read by uamopt.profiles).
+# Every other OSQP setting is accepted by its OSQP name (read by uamopt.backends.profiles).
 EXTRA_SETTINGS = frozenset({
     "rho", "sigma", "alpha", "scaling", "adaptive_rho", "adaptive_rho_interval",
     "adaptive_rho_tolerance", "adaptive_rho_fraction", "check_termination",
@@ -66,18 +66,18 @@ def map_status(status_val: int) -> Status:
     return _STATUS.get(name, Status.ERROR)
 
 
-def _settings(settings: dict[str, Any] | None) -> dict[str, Any]:
+def full_settings(settings: dict[str, Any] | None) -> dict[str, Any]:
     s = dict(DEFAULTS)
     s.update(settings or {})
     s.pop("solver", None)  # tolerated for symmetry with the cvxpy backend
     return s
 
 
-def _key(s: dict[str, Any]) -> str:
+def settings_key(s: dict[str, Any]) -> str:
     return "osqp:" + repr(sorted(s.items()))
 
 
-def _setup(P: Any, q: np.ndarray, A: Any, lo: np.ndarray, up: np.ndarray,
+def setup_solver(P: Any, q: np.ndarray, A: Any, lo: np.ndarray, up: np.ndarray,
            s: dict[str, Any]) -> Any:
     """A set-up OSQP object; an unknown or bad setting is an InputError."""
     import osqp
@@ -90,7 +90,7 @@ def _setup(P: Any, q: np.ndarray, A: Any, lo: np.ndarray, up: np.ndarray,
     return solver
 
 
-def _finite(x: np.ndarray, status: Status) -> tuple[np.ndarray, Status]:
+def finite_or_error(x: np.ndarray, status: Status) -> tuple[np.ndarray, Status]:
     """``x`` with non-finite entries set to 0; a claimed success becomes NUMERICAL_ERROR."""
     if not np.all(np.isfinite(x)):
         x = np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0)
@@ -99,7 +99,7 @@ def _finite(x: np.ndarray, status: Status) -> tuple[np.ndarray, Status]:
     return x, status
 
 
-def _feas_tol(s: dict[str, Any]) -> float:
+def feas_tol_of(s: dict[str, Any]) -> float:
     """OSQP meets eps_abs in the (scaled) residual, not exactly: feasibility is judged
     at a tolerance that the requested accuracy can meet."""
     return max(1e-6, 10.0 * float(s.get("eps_abs", 1e-3)))
@@ -110,14 +110,14 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     if not hasattr(model, "qp"):
         raise InputError(f"the osqp backend needs a QP model (family {model.family!r} has none)",
                          field="--solver")
-    s = _settings(settings)
+    s = full_settings(settings)
     P, q, A, lo, up = model.qp()
     cache = getattr(model, "solver_cache", None)
-    key = _key(s)
+    key = settings_key(s)
     t0 = time.perf_counter()
     solver = cache.get(key) if cache is not None else None
     if solver is None:
-        solver = _setup(P, q, A, lo, up, s)
+        solver = setup_solver(P, q, A, lo, up, s)
         if cache is not None:
             cache[key] = solver
         setup_s = time.perf_counter() - t0
@@ -129,7 +129,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     info = res.info
     status = map_status(int(info.status_val))
     x = np.asarray(res.x, dtype=float) if res.x is not None else np.full(q.size, np.nan)
-    x, status = _finite(x, status)
+    x, status = finite_or_error(x, status)
     result = Result(
         x=x, fun=float("nan"), status=status, nit=int(info.iter), solve_time_s=wall,
         backend="osqp", settings=s,
@@ -139,7 +139,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
                     polish_status=int(info.status_polish), prim_res=float(info.prim_res),
                     dual_res=float(info.dual_res), y=np.asarray(res.y)),
     )
-    return finalize(model, result, feas_tol=_feas_tol(s))
+    return finalize(model, result, feas_tol=feas_tol_of(s))
 
 
 register(Backend(

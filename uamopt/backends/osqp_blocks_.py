@@ -22,12 +22,12 @@ from uamopt.backends import Backend, register
 from uamopt.backends.osqp_ import (
     DEFAULTS,
     EXTRA_SETTINGS,
-    _feas_tol,
-    _finite,
-    _key,
-    _settings,
-    _setup,
+    feas_tol_of,
+    finite_or_error,
+    full_settings,
     map_status,
+    settings_key,
+    setup_solver,
 )
 from uamopt.errors import InputError
 from uamopt.result import Result, Status, finalize
@@ -53,13 +53,13 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     if not hasattr(model, "block_matrices"):
         raise InputError(f"the osqp-blocks backend needs a block-diagonal QP model (family {model.family!r})",
                          field="--solver")
-    s = _settings(settings)
+    s = full_settings(settings)
     P, q, A, lo, up = model.qp()
     m = _n_blocks(model)
     cache = getattr(model, "solver_cache", None)
     if cache is None:
         cache = {}
-    key = "blocks:" + _key(s)
+    key = "blocks:" + settings_key(s)
     t0 = time.perf_counter()
     solvers = cache.get(key)
     nb, mb = q.size // m, lo.size // m
@@ -69,7 +69,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         Pb = sp.triu(Pb, format="csc")
         Ab = sp.csc_matrix(Ab)
         # one factorisation per aircraft, once per model
-        solvers = [_setup(Pb, qb[i], Ab, lb[i], ub[i], s) for i in range(m)]
+        solvers = [setup_solver(Pb, qb[i], Ab, lb[i], ub[i], s) for i in range(m)]
         cache[key] = solvers
     else:
         for i, so in enumerate(solvers):
@@ -83,14 +83,14 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         x[i * nb:(i + 1) * nb] = xi
         iters[i] = res.info.iter
         statuses.append(map_status(int(res.info.status_val)))
-    x, status = _finite(x, min(statuses, key=_SEVERITY.index))
+    x, status = finite_or_error(x, min(statuses, key=_SEVERITY.index))
     result = Result(
         x=x, fun=float("nan"), status=status, nit=int(iters.max(initial=0)),
         solve_time_s=time.perf_counter() - t0, backend="osqp-blocks", settings=s,
         message=f"osqp-blocks: {sum(st.success for st in statuses)}/{m} blocks solved",
         extras=dict(block_iter=iters, block_status=[st.value for st in statuses]),
     )
-    return finalize(model, result, feas_tol=_feas_tol(s))
+    return finalize(model, result, feas_tol=feas_tol_of(s))
 
 
 register(Backend(

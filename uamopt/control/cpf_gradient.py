@@ -42,23 +42,20 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from uamopt.params import d_safe_of, field_weights
 from uamopt.physics.kinematics import clip_norm
-from uamopt.physics.safety import layer_neighbours, layer_of_height
+from uamopt.physics.safety import effective_layers, layer_neighbours, layer_of_height
 
 __all__ = [
-    "FIELD_NAMES",
     "FieldEval",
     "CpfGradientPolicy",
-    "effective_layers",
     "evaluate_fields",
-    "field_weights",
     "total_potential",
     "consensus_acceleration",
     "window_velocity_sums",
     "limit_acceleration",
 ]
 
-FIELD_NAMES: tuple[str, ...] = ("attr", "stab", "repu", "layer", "goal")
 _D_MIN_M = 1.0  # repulsive distances are clamped here: (1/d)^2 is singular at d = 0
 
 FloatA = NDArray[np.float64]
@@ -96,19 +93,6 @@ class FieldEval:
     def total(self) -> FloatA:
         """Weighted F_total per aircraft."""
         return self.values @ self.weights
-
-
-def field_weights(scenario) -> FloatA:
-    """The field weights ``[w1..w5]`` of ``scenario.cpf``, in the order of :data:`FIELD_NAMES`."""
-    c = scenario.cpf
-    return np.array([c.w_attr, c.w_stab, c.w_repu, c.w_layer, c.w_goal])
-
-
-def effective_layers(layer: NDArray[np.int64], in_layer: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """Layer key for adjacency: aircraft not flying in a layer get a unique negative key,
-    so they have no same-layer neighbours (and nobody has them as neighbour)."""
-    n = layer.size
-    return np.where(in_layer, layer, -1 - np.arange(n, dtype=np.int64))
 
 
 def window_velocity_sums(x: FloatA, vel: FloatA, key: NDArray[np.int64],
@@ -162,7 +146,6 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
     scenario : the :class:`uamopt.scenario.Scenario` (weights, layers, safety).
     d_safe : optional ``[N]`` follower separations [m]; default from each own speed.
     """
-    from uamopt.sim.state import d_safe_of  # local: sim imports control
 
     n = pos.shape[0]
     c = scenario.cpf

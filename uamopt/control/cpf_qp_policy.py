@@ -23,11 +23,10 @@ from numpy.typing import NDArray
 from uamopt.control.cpf_gradient import (
     CpfGradientPolicy,
     FieldEval,
-    effective_layers,
     window_velocity_sums,
 )
-from uamopt.physics.safety import layer_neighbours
-from uamopt.sim.state import SWITCHING
+from uamopt.fleet import SWITCHING
+from uamopt.physics.safety import effective_layers, layer_neighbours
 
 __all__ = ["CpfQpPolicy"]
 

@@ -1,6 +1,6 @@
 r"""Layer switching (paper Sec. IV-B inter-layer optimisation, Alg. 3), vectorised.
 
-State machine per aircraft (columns of :class:`uamopt.sim.state.SimState`)::
+State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
 
     IDLE --conflict & draw < p--> PENDING --back-off reaches 0, no competitor--> SWITCHING
       ^                             |  separation restored: cancel               | t_ls elapsed:
@@ -59,13 +59,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from uamopt.fleet import IDLE, PENDING, SWITCHING, SimState
+from uamopt.params import d_safe_of
 from uamopt.physics.kinematics import (
     SwitchPlan,
     layer_switch_plan,
     layer_switch_profile,
     schedule_accel,
 )
-from uamopt.sim.state import IDLE, PENDING, SWITCHING, SimState, d_safe_of
 
 __all__ = ["trigger_probability", "count_within", "LayerSwitcher"]
 

@@ -49,10 +49,9 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from uamopt.errors import InputError
-from uamopt.formulations._common import safety_params
+from uamopt.formulations.problem import check_horizon, check_keys, per_aircraft
+from uamopt.params import safety_params
 from uamopt.physics.safety import horizontal_safe_distance, layer_neighbours
-from uamopt.scenario import MAX_HORIZON_STEPS, Real, check, shown
 
 __all__ = [
     "VARS",
@@ -71,7 +70,6 @@ NV = len(VARS)
 #: residual row (formulations/cpf_condensed.py eliminates them).
 INPUTS = ("ax", "ay", "sf", "sr")
 _INF = np.inf
-MAX_HORIZON = MAX_HORIZON_STEPS
 
 FloatArray = NDArray[np.float64]
 
@@ -676,41 +674,6 @@ PROBLEM_KEYS = {
 }
 
 
-def _per_aircraft(value: Any, m: int, key: str) -> FloatArray:
-    if not isinstance(value, (list, tuple)) and not isinstance(value, (int, float)) or (
-            isinstance(value, bool)):
-        raise InputError(f"expected a number or a list of numbers, got {shown(value)}",
-                         field=f"problem.{key}")
-    arr = np.asarray(check(Real if isinstance(value, (int, float)) else list[Real], value,
-                           f"problem.{key}"), dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(m, float(arr))
-    if arr.shape != (m,):
-        raise InputError(f"expected a number or {m} numbers (one per aircraft), got "
-                         f"{arr.size}", field=f"problem.{key}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError("values must be finite", field=f"problem.{key}")
-    return arr
-
-
-def check_horizon(value: Any, key: str = "horizon_steps") -> int:
-    """Validate a horizon length from a problem table (shared by p2)."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise InputError(f"expected an integer number of steps, got {value!r}",
-                         field=f"problem.{key}")
-    if not 1 <= int(value) <= MAX_HORIZON:
-        raise InputError(f"must be between 1 and {MAX_HORIZON}, got {value}",
-                         field=f"problem.{key}")
-    return int(value)
-
-
-def check_keys(table: dict[str, Any], allowed: dict[str, str]) -> None:
-    for key in table:
-        if key not in allowed:
-            raise InputError(f"unknown key; known: {', '.join(sorted(allowed))}",
-                             field=f"problem.{key}")
-
-
 def build(scenario: Any) -> CpfQp:
     """A CpfQp for the scenario's initial aircraft, updated with their initial state.
 
@@ -724,13 +687,13 @@ def build(scenario: Any) -> CpfQp:
     x, layer, speed = scenario.initial_aircraft()
     m = x.size
     h = np.asarray(scenario.layers.heights_m, dtype=float)[layer]
-    h = h + (_per_aircraft(table["height_offset_m"], m, "height_offset_m")
+    h = h + (per_aircraft(table["height_offset_m"], m, "height_offset_m")
              if "height_offset_m" in table else 0.0)
-    vy = (_per_aircraft(table["vertical_speed_mps"], m, "vertical_speed_mps")
+    vy = (per_aircraft(table["vertical_speed_mps"], m, "vertical_speed_mps")
           if "vertical_speed_mps" in table else np.zeros(m))
     goal = None
     if "goal_offset_m" in table:
-        off = _per_aircraft(table["goal_offset_m"], m, "goal_offset_m")
+        off = per_aircraft(table["goal_offset_m"], m, "goal_offset_m")
         goal = np.column_stack([x + off, np.asarray(scenario.layers.heights_m)[layer]])
     model = CpfQp(scenario, m, horizon_steps=horizon, name=scenario.name)
     model.update(make_batch(np.column_stack([x, h]), np.column_stack([speed, vy]), layer,

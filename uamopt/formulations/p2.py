@@ -36,9 +36,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uamopt.errors import InputError
-from uamopt.formulations._common import channel_params_from as channel_params
-from uamopt.formulations._common import safety_params
-from uamopt.formulations.cpf_qp import _per_aircraft, check_horizon, check_keys
+from uamopt.formulations.problem import check_horizon, check_keys, per_aircraft
+from uamopt.params import channel_params_from as channel_params
+from uamopt.params import safety_params
 from uamopt.physics import channel as chan
 from uamopt.physics.safety import horizontal_safe_distance
 from uamopt.scenario import Int, NonNegFloat, check
@@ -107,24 +107,24 @@ def check_pairs(value: Any, layer: NDArray[np.int64], low: int, high: int, key: 
     return pairs
 
 
-def _weight(table: dict[str, Any], key: str, default: float) -> float:
+def weight(table: dict[str, Any], key: str, default: float) -> float:
     return float(check(NonNegFloat, table.get(key, default), f"problem.{key}"))
 
 
-def _shared_params(model: Any, scenario: Any, table: dict[str, Any]) -> None:
+def shared_params(model: Any, scenario: Any, table: dict[str, Any]) -> None:
     """Set what P2 and P3 share: ``dt``, the weights ``w1, w2, w3`` (defaults
     cpf.w_attr, cpf.w_stab, 0.01), ``a_max``, ``v_max``, ``safety`` and ``chan``."""
     model.dt = float(scenario.time.dt_s)
-    model.w1 = _weight(table, "w1", scenario.cpf.w_attr)
-    model.w2 = _weight(table, "w2", scenario.cpf.w_stab)
-    model.w3 = _weight(table, "w3", 0.01)
+    model.w1 = weight(table, "w1", scenario.cpf.w_attr)
+    model.w2 = weight(table, "w2", scenario.cpf.w_stab)
+    model.w3 = weight(table, "w3", 0.01)
     model.a_max = float(scenario.dynamics.a_max_mps2)
     model.v_max = float(scenario.dynamics.v_max_mps)
     model.safety = safety_params(scenario)
     model.chan = channel_params(scenario)
 
 
-def _dsafe(speed: Any, safety: dict[str, float]) -> Any:
+def dsafe(speed: Any, safety: dict[str, float]) -> Any:
     """``d_safe`` of :func:`~uamopt.physics.safety.horizontal_safe_distance` as an
     expression (CasADi symbols allowed; no validation)."""
     B, b, t1, t2 = (safety[k] for k in ("B", "b", "t1", "t2"))
@@ -142,9 +142,9 @@ class P2Model:
         check_keys(table, PROBLEM_KEYS)
         self.name = scenario.name
         self.n = check_horizon(table.get("horizon_steps", 10))
-        _shared_params(self, scenario, table)
-        self.w_goal = _weight(table, "w_goal", 1.0)
-        self.eps = _weight(table, "goal_smoothing_m", 1.0)
+        shared_params(self, scenario, table)
+        self.w_goal = weight(table, "w_goal", 1.0)
+        self.eps = weight(table, "goal_smoothing_m", 1.0)
         if self.eps <= 0:
             raise InputError("must be > 0", field="problem.goal_smoothing_m")
         x0, layer, v0 = scenario.initial_aircraft()
@@ -161,7 +161,7 @@ class P2Model:
             self.pairs = rank_pairs(x0, layer, 1, top)
         self.goal = None
         if "goal_offset_m" in table:
-            off = _per_aircraft(table["goal_offset_m"], m, "goal_offset_m")
+            off = per_aircraft(table["goal_offset_m"], m, "goal_offset_m")
             self.goal = np.column_stack([x0 + off, self.h_layer])
         # fixed same-layer order from the initial positions: pre[i] is ahead of i
         order = np.lexsort((x0, layer))
@@ -212,7 +212,7 @@ class P2Model:
         if self.follow.size:
             fi, li = self.follow.tolist(), self.lead.tolist()
             gap = X[li, :] - X[fi, :]
-            ds = _dsafe(VX[fi, :], self.safety)
+            ds = dsafe(VX[fi, :], self.safety)
             f += self.w1 * ca.sumsqr(gap - ds)
             add(gap - ds, 0.0, np.inf)  # C2
         f += self.w2 * (ca.sumsqr(VX - ca.repmat(ca.DM(self.v_layer), 1, n)) + ca.sumsqr(VY))
@@ -255,14 +255,14 @@ class P2Model:
         the dict adds ``p`` and its current value ``p0``; pass ``{'x', 'f', 'g', 'p'}``
         to ``nlpsol`` and ``p=p0`` at each call to reuse one solver for every start.
         """
-        return _nlp_dict(self, parametric)
+        return nlp_dict(self, parametric)
 
     def set_initial_state(self, x0: Any, h0: Any, vx0: Any, vy0: Any) -> None:
         """New initial state (arrays ``[M]``); a parametric nlpsol can be reused."""
         self.p0 = np.concatenate([np.asarray(a, dtype=float).reshape(self.m)
                                   for a in (x0, h0, vx0, vy0)])
         self.x0 = self.coast(self.p0)
-        _drop_solver_cache(self)
+        drop_solver_cache(self)
 
     def casadi_fg(self, w: FloatArray) -> tuple[float, FloatArray]:
         """``f`` and ``g`` from the CasADi graph at ``w`` (for checking ``evaluate``)."""
@@ -301,7 +301,7 @@ class P2Model:
         return float(f), float(max(0.0, *viol))
 
 
-def _nlp_dict(model: Any, parametric: bool) -> dict[str, Any]:
+def nlp_dict(model: Any, parametric: bool) -> dict[str, Any]:
     """The NLP dict of a model with ``_w, _p, _f, _g`` (shared by P2 and P3)."""
     f, g = model._f, model._g
     if not parametric:
@@ -314,7 +314,7 @@ def _nlp_dict(model: Any, parametric: bool) -> dict[str, Any]:
     return out
 
 
-def _drop_solver_cache(model: Any) -> None:
+def drop_solver_cache(model: Any) -> None:
     """A new parameter value invalidates solvers built from a substituted NLP (the
     ipopt backend caches them on the model as ``_ipopt_solvers``)."""
     if hasattr(model, "_ipopt_solvers"):

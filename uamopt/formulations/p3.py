@@ -27,18 +27,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uamopt.errors import InputError
-from uamopt.formulations.cpf_qp import check_keys
 from uamopt.formulations.p2 import (
-    _drop_solver_cache,
-    _dsafe,
-    _nlp_dict,
-    _shared_params,
-    _weight,
     capacity_mbps,
     capacity_mbps_casadi,
     check_pairs,
+    drop_solver_cache,
+    dsafe,
+    nlp_dict,
     rank_pairs,
+    shared_params,
+    weight,
 )
+from uamopt.formulations.problem import check_keys
 from uamopt.physics.safety import horizontal_safe_distance, layer_neighbours
 from uamopt.scenario import Int, Real, check
 
@@ -78,8 +78,8 @@ class P3Model:
         if not 0 <= ego < m:
             raise InputError(f"expected an aircraft index 0..{m - 1}, got {ego!r}",
                              field="problem.ego")
-        _shared_params(self, scenario, table)
-        self.band = _weight(table, "layer_band_m", 1.0)
+        shared_params(self, scenario, table)
+        self.band = weight(table, "layer_band_m", 1.0)
         heights = np.asarray(scenario.layers.heights_m, dtype=float)
         speeds = np.asarray(scenario.layers.speeds_mps, dtype=float)
         top = heights.size - 1
@@ -141,8 +141,8 @@ class P3Model:
         a = ca.SX.sym("a", 2)
         p = ca.SX.sym("p", len(P_NAMES))
         s = self._next(a[0], a[1], p)
-        gap_pre = s["x_pre"] - s["x"] - _dsafe(s["vx"], self.safety)
-        gap_fol = s["x"] - s["x_fol"] - _dsafe(s["vx_fol"], self.safety)
+        gap_pre = s["x_pre"] - s["x"] - dsafe(s["vx"], self.safety)
+        gap_fol = s["x"] - s["x_fol"] - dsafe(s["vx_fol"], self.safety)
         # ego as RIS carrier serves the partner; ego in the top layer is served
         r = s["ego_is_ris"]
         ris_x = r * s["x"] + (1 - r) * s["x_par"]
@@ -164,12 +164,12 @@ class P3Model:
         """``dict(x, f, g, lbx, ubx, lbg, ubg, x0)`` for the current parameters ``p0``;
         ``parametric=True`` keeps ``p`` symbolic and adds ``p``, ``p0`` (see
         :data:`P_NAMES`), so one nlpsol serves every slot."""
-        return _nlp_dict(self, parametric)
+        return nlp_dict(self, parametric)
 
     def set_parameters(self, p: Any) -> None:
         """New slot data (vector ordered as :data:`P_NAMES`)."""
         self.p0 = np.asarray(p, dtype=float).reshape(len(P_NAMES)).copy()
-        _drop_solver_cache(self)
+        drop_solver_cache(self)
 
     def evaluate_grid(self, ax: Any, ay: Any) -> tuple[FloatArray, FloatArray]:
         """Objective and max violation for arrays of accelerations (numpy, physics

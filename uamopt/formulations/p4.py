@@ -44,7 +44,8 @@ import casadi as ca
 import numpy as np
 
 from uamopt.errors import InputError
-from uamopt.formulations._common import channel_params_from, interferer_from, problem_table
+from uamopt.formulations.problem import problem_table
+from uamopt.params import channel_params_from, interferer_from
 from uamopt.physics import channel as ch
 
 FAMILY = "p4"

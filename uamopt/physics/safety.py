@@ -43,6 +43,7 @@ __all__ = [
     "gaps",
     "conflicts",
     "layer_of_height",
+    "effective_layers",
 ]
 
 #: Default separation parameters (docs/assumptions.md A15).  ``B``, ``b`` in m/s^2, ``t1``, ``t2`` in s,
@@ -317,3 +318,10 @@ def layer_of_height(h: ArrayLike, layer_heights: ArrayLike) -> NDArray[np.int64]
         raise ValueError("h must be finite")
     mids = 0.5 * (hl[1:] + hl[:-1])
     return np.searchsorted(mids, ha, side="right").astype(np.int64)
+
+
+def effective_layers(layer: NDArray[np.int64], in_layer: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Layer key for adjacency: aircraft not flying in a layer get a unique negative key,
+    so they have no same-layer neighbours (and nobody has them as neighbour)."""
+    n = layer.size
+    return np.where(in_layer, layer, -1 - np.arange(n, dtype=np.int64))

@@ -3,7 +3,7 @@
 Per small step ``k`` (``t_k = k dt``), for the whole fleet at once:
 
 1. every ``chi`` steps (large time scale): RIS assignment and P4 goals
-   (:class:`uamopt.sim.planner.Planner`);
+   (:class:`uamopt.control.planner.Planner`);
 2. same-layer conflicts of the aircraft flying in a layer (gap < d_safe of the follower;
    episodes logged as ``conflict_start`` / ``conflict_end`` events);
 3. Alg. 3 (:class:`uamopt.control.layer_switch.LayerSwitcher`): triggers, back-offs,
@@ -25,19 +25,20 @@ from typing import Any
 
 import numpy as np
 
+from uamopt.control import check_policy
 from uamopt.control.cpf_gradient import (
     CpfGradientPolicy,
-    effective_layers,
     evaluate_fields,
     limit_acceleration,
 )
 from uamopt.control.layer_switch import LayerSwitcher
+from uamopt.control.planner import Planner
 from uamopt.errors import InputError
+from uamopt.fleet import IDLE, SWITCHING, SimState, initial_state
+from uamopt.params import d_safe_of
 from uamopt.physics.kinematics import double_integrator_step
-from uamopt.physics.safety import conflicts, layer_neighbours
+from uamopt.physics.safety import conflicts, effective_layers, layer_neighbours
 from uamopt.sim.logs import SimLog
-from uamopt.sim.planner import Planner
-from uamopt.sim.state import IDLE, SWITCHING, SimState, d_safe_of, initial_state
 
 __all__ = ["SimulationError", "Simulator", "simulate"]
 
@@ -83,7 +84,7 @@ class Simulator:
             self.policy = CpfQpPolicy(scenario, self.state.n)
             self.policy_name = "qp"
         else:
-            raise InputError(f"unknown policy {policy!r}; known: gradient, qp", field="--policy")
+            check_policy(policy)
         self.planner = Planner(scenario, planner, planner_settings)
         self.switcher = LayerSwitcher(scenario, enabled=switching)
         self.dt = scenario.time.dt_s

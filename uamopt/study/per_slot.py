@@ -45,7 +45,8 @@ Small time scale (every step, kind ``"cpf"``)
       for the fleet, not the scoring solve. Deadline ``dt_s``.
 
 One row per slot and backend (:data:`COLUMNS`); :func:`summarize` and
-:func:`performance_profile` turn the rows into the per-backend summary.
+:func:`performance_profile` turn the rows into the per-backend summary;
+:mod:`uamopt.report.per_slot` writes them.
 """
 
 from __future__ import annotations
@@ -55,11 +56,11 @@ import math
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from uamopt._toml import dumps
 from uamopt.errors import InputError
 
 __all__ = [
@@ -72,7 +73,6 @@ __all__ = [
     "fix_first_accelerations",
     "p4_instance_toml",
     "performance_profile",
-    "plot_performance_profile",
     "resolve_backends",
     "run_per_slot_study",
     "scale_into_accel_set",
@@ -99,7 +99,7 @@ SUMMARY_COLUMNS: tuple[str, ...] = (
 
 SHIFT_FRACTION = 0.01  # shift of the geometric mean: 1 % of the slot's deadline
 BEST_TOL = 1e-9  # |f - f_best| <= BEST_TOL (1 + |f_best|) counts as "at the best"
-FEAS_TOL = 1e-6  # as uamopt.solve_cmd / uamopt.result.finalize
+FEAS_TOL = 1e-6  # as uamopt.cli.solve / uamopt.result.finalize
 MATRIX_QP_BACKENDS = ("osqp",)  # backends that read CpfQp.qp() (P, q, A, l, u)
 
 
@@ -153,36 +153,6 @@ class P4Instance:
         return p
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)  # shortest repr round-trips exactly
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(e) for e in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{k} = {_toml_value(e)}" for k, e in v.items()) + "}"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def _toml(table: dict[str, Any], prefix: str = "") -> list[str]:
-    scalars = [(k, v) for k, v in table.items() if not isinstance(v, dict) and v is not None]
-    subs = [(k, v) for k, v in table.items() if isinstance(v, dict)]
-    lines = [f"{k} = {_toml_value(v)}" for k, v in scalars]
-    for k, v in subs:
-        name = f"{prefix}{k}"
-        lines += ["", f"[{name}]", *_toml(v, f"{name}.")]
-    return lines
-
-
 def p4_instance_toml(scenario: Any, inst: P4Instance, name: str | None = None) -> str:
     """A problem file (schema ``uamopt.problem/1``, ``family = "p4"``) of one instance:
     the scenario's non-default sections plus the ``[problem]`` table, so that
@@ -196,14 +166,14 @@ def p4_instance_toml(scenario: Any, inst: P4Instance, name: str | None = None) -
             "description": f"P4 instance of slot {inst.slot} (t = {inst.t_s:g} s), "
                            f"carrier {inst.carrier}, served {inst.served}"}
     body = {**head, **data, "problem": inst.problem_table(scenario)}
-    return "\n".join(_toml(body)) + "\n"
+    return dumps(body)
 
 
 # ----------------------------------------------------------------- backends
 def resolve_backends(specs: Sequence[str], family: str = "p4") -> list[tuple[str, Any, dict]]:
     """[(label, backend, settings)] for backend names / profile names / profile files;
     any unknown spec is an :class:`InputError` (one line, listing the known ones)."""
-    from uamopt import profiles
+    from uamopt.backends import profiles
 
     clean = [s.strip() for s in specs if s.strip()]
     if not clean:
@@ -334,7 +304,7 @@ class _Recorder:
         self._solved.clear()
         out = self._plan(st, t_s)
         pl = self.sim.planner
-        from uamopt.sim.planner import STATIONARY
+        from uamopt.control.planner import STATIONARY
 
         served = np.flatnonzero((st.server != -1) & st.in_layer)
         x_max = self.sc.airspace.x_max_m
@@ -364,7 +334,7 @@ class _Recorder:
                                         and ref.x_max_m == model.x_max_m
                                         and ref.horizon_s == model.horizon_s):
                 raise RuntimeError("per-slot P4 instance differs from the planner's model "
-                                   "(uamopt/sim/planner.py changed its P4 call?)")
+                                   "(uamopt/control/planner.py changed its P4 call?)")
             t0 = time.perf_counter()
             try:
                 res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
@@ -404,7 +374,7 @@ class _Recorder:
 
     def _compare_cpf(self, st: Any) -> None:
         from uamopt.control.cpf_gradient import evaluate_fields, limit_acceleration
-        from uamopt.sim.state import d_safe_of
+        from uamopt.params import d_safe_of
 
         idx = np.flatnonzero(st.in_layer)
         if idx.size == 0:
@@ -475,7 +445,7 @@ def run_per_slot_study(
     (:data:`COLUMNS`, gaps filled) and the P4 instances met. Bad names are
     :class:`InputError` before anything runs.
     """
-    from uamopt import profiles
+    from uamopt.backends import profiles
     from uamopt.sim.simulator import Simulator
 
     p4 = resolve_backends(backends, "p4")
@@ -628,35 +598,3 @@ def performance_profile(rows: Sequence[dict[str, Any]], kind: str
         rho = np.searchsorted(r, tau, side="right") / max(len(r), 1)
         out[b] = (tau, rho)
     return out
-
-
-def plot_performance_profile(rows: Sequence[dict[str, Any]], path: Path) -> Path:
-    """Write the Dolan-More profiles (one panel per kind) to ``path`` atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from uamopt.io import atomic_savefig
-
-    kinds = [k for k in ("p4", "cpf") if any(r["kind"] == k for r in rows)] or ["p4"]
-    titles = {"p4": "P4 per large slot (deadline χΔt)", "cpf": "CPF per small slot (deadline Δt)"}
-    fig, axes = plt.subplots(1, len(kinds), figsize=(5.2 * len(kinds), 3.8), squeeze=False)
-    for ax, kind in zip(axes[0], kinds):
-        prof = performance_profile(rows, kind)
-        for b, (tau, rho) in prof.items():
-            t = np.append(tau, tau[-1] * 2.0)  # show the plateau (= success rate)
-            ax.step(t, np.append(rho, rho[-1]), where="post", label=b)
-        ax.set_xscale("log")
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("τ (solve time / best time in the slot)")
-        ax.set_ylabel("share of slots solved within τ")
-        ax.set_title(titles.get(kind, kind))
-        ax.grid(True, which="both", alpha=0.3)
-        if prof:
-            ax.legend(loc="lower right")
-    fig.tight_layout()
-    try:
-        return atomic_savefig(fig, path, dpi=120)
-    finally:
-        plt.close(fig)

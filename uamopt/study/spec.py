@@ -46,8 +46,9 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from uamopt import scenario as scenario_mod
+from uamopt._toml import input_error, read_toml, require_schema
 from uamopt.errors import InputError
-from uamopt.scenario import PosInt, Seed, read_toml, require_schema
+from uamopt.scenario import PosInt, Seed
 
 STUDY_SCHEMA = "uamopt.study/1"
 Kind = Literal["solve", "simulate", "channel"]
@@ -201,13 +202,6 @@ def study_id(spec: StudySpec, instance_sha: typing.Sequence[str]) -> str:
 
 
 # ------------------------------------------------------------------------- loading
-def _validation_error(exc: ValidationError, source: str) -> InputError:
-    err = exc.errors()[0]
-    path = ".".join(str(p) for p in err["loc"])
-    msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
-    return InputError(msg.removeprefix("Value error, "), file=source, field=path or None)
-
-
 def _known_backends() -> list[str]:
     from uamopt import backends
 
@@ -230,7 +224,7 @@ def load_study(path: str | Path) -> Study:
     try:
         spec = StudySpec.model_validate(raw)
     except ValidationError as exc:
-        raise _validation_error(exc, src) from None
+        raise input_error(exc, src) from None
 
     _check_lists(spec, src)
     _check_size(spec, src)
@@ -288,13 +282,6 @@ def _check_kind(spec: StudySpec, instances: tuple[Instance, ...], src: str) -> N
             raise InputError("settings are only for kind = 'solve'", file=src, field="settings")
         if spec.backends:  # simulate: each backend is the P4 planner of the large slots
             _check_backends(spec, ("p4",), src)
-        if spec.kind == "simulate":
-            from uamopt.study.sweep import simulator
-
-            if simulator() is None:
-                raise InputError("kind 'simulate' needs the simulator entry point "
-                                 "uamopt.sim.simulate(scenario, seed=...), which is not "
-                                 "available in this installation", file=src, field="kind")
         if spec.kind == "channel" and "aircraft.generator.seed" in spec.grid:
             raise InputError("the channel kind sets the generator seed from 'seeds'; "
                              "sweep it there", file=src, field="grid.aircraft.generator.seed")

@@ -1,4 +1,4 @@
-"""Sweeps: expand a study into cases, run them (local processes or Dask), persist, tabulate.
+"""Sweeps: run a study's cases (local processes or Dask), persist them, tabulate.
 
 Layout of a results folder ``DIR``::
 
@@ -11,12 +11,8 @@ killed study loses at most the cases in flight; running it again skips every cas
 with a record and recomputes none of them. Cases whose run raised (status
 ``crashed``) are recorded too, and retried on the next run.
 
-Case ids are the hash of the case's inputs (instance contents, grid point, seed,
-backend, settings, repeat index), so they are stable across runs and machines.
-
-Test hook: the environment variable ``UAMOPT_STUDY_CASE_DELAY_S`` (seconds, float)
-makes every case sleep that long before it runs, so a test can kill a study mid-run
-reliably. It changes no result. Not for normal use.
+Cases come from :mod:`uamopt.study.cases`, what each computes from
+:mod:`uamopt.study.kinds`.
 """
 
 from __future__ import annotations
@@ -25,49 +21,20 @@ import json
 import math
 import multiprocessing
 import os
-import time
-import traceback
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from uamopt.errors import InputError
 from uamopt.io import atomic_write_csv, atomic_write_json
-from uamopt.study.spec import (
-    Study,
-    apply_overrides,
-    canonical_json,
-    instance_mapping,
-    sha256_text,
-)
+from uamopt.study.cases import Case, expand
+from uamopt.study.kinds import CRASHED, RESULT_COLUMNS, record, run_case
+from uamopt.study.spec import Study, canonical_json
 
 RESULTS_SCHEMA = "uamopt.study-results/1"
-CASE_SCHEMA = "uamopt.study-case/1"
-CASE_DELAY_ENV = "UAMOPT_STUDY_CASE_DELAY_S"
-CRASHED = "crashed"
-# Columns that measure the machine, not the result: they differ between two runs.
-TIMING_COLUMNS = ("solve_time_s", "wall_time_s")
-RESULT_COLUMNS = ("status", "success", "fun", "max_violation", "solve_time_s", "wall_time_s",
-                  "nit", "message")
-
-
-@dataclass(frozen=True)
-class Case:
-    """One unit of work. Self-contained (the scenario travels as a mapping), so a remote
-    Dask worker needs uamopt installed but not the study's files."""
-
-    case_id: str
-    kind: str
-    instance: str  # label as written in the study file
-    grid: tuple[tuple[str, Any], ...]
-    seed: int
-    backend: str  # "" unless kind = "solve"
-    repeat: int  # 0-based repeat index
-    settings: dict[str, Any] = field(default_factory=dict)  # over the backend's defaults
-    scenario: dict[str, Any] = field(default_factory=dict)  # instance mapping, grid applied
 
 
 @dataclass(frozen=True)
@@ -80,173 +47,6 @@ class Outcome:
     n_crashed: int  # in the final table
     results_csv: Path
     out: Path
-
-
-# ----------------------------------------------------------------------- expansion
-def case_id_of(kind: str, instance_label: str, instance_sha: str, grid: tuple[tuple[str, Any], ...],
-               seed: int, backend: str, settings: dict[str, Any], repeat: int) -> str:
-    """Stable id of a case: 16 hex digits of the hash of its inputs."""
-    return sha256_text(canonical_json({
-        "kind": kind, "instance": instance_label, "instance_sha256": instance_sha,
-        "grid": [[k, v] for k, v in grid], "seed": seed, "backend": backend,
-        "settings": settings, "repeat": repeat,
-    }))[:16]
-
-
-def expand(study: Study) -> list[Case]:
-    """All cases, in a fixed order: instances x grid product x seeds x backends x repeats."""
-    spec = study.spec
-    backends = spec.backends or ("",)
-    cases: list[Case] = []
-    for inst in study.instances:
-        base = instance_mapping(inst.scenario)
-        for point in study.grid_points():
-            for seed in spec.seeds:
-                data = apply_overrides(base, point)
-                if spec.kind == "channel" and "generator" in (data.get("aircraft") or {}):
-                    data["aircraft"]["generator"]["seed"] = int(seed)
-                for backend in backends:
-                    settings = dict(spec.settings.get(backend, {}))
-                    for r in range(spec.repeat):
-                        cid = case_id_of(spec.kind, inst.label, inst.sha256, point, seed,
-                                         backend, settings, r)
-                        cases.append(Case(cid, spec.kind, inst.label, point, int(seed), backend,
-                                          r, settings, data))
-    return cases
-
-
-# ------------------------------------------------------------------------- one case
-def run_case(case: Case) -> dict[str, Any]:
-    """Run one case and return its record (never raises: a failure is status 'crashed').
-
-    Runs in a worker process (local pool or Dask worker); pure apart from the clock."""
-    delay = os.environ.get(CASE_DELAY_ENV)
-    if delay:
-        time.sleep(float(delay))  # test hook, see the module docstring
-    t0 = time.perf_counter()
-    try:
-        from uamopt import scenario as scenario_mod
-
-        sc = scenario_mod.from_mapping(case.scenario, source=case.instance)
-        runner = _RUNNERS[case.kind]
-        out = runner(sc, case)
-    except Exception as exc:  # a crash is a result to report, not a reason to stop the study
-        last = traceback.format_exception_only(type(exc), exc)[-1].strip()
-        out = {"status": CRASHED, "success": False, "message": last}
-    out.setdefault("wall_time_s", time.perf_counter() - t0)
-    return _record(case, out)
-
-
-def _record(case: Case, out: dict[str, Any]) -> dict[str, Any]:
-    rec: dict[str, Any] = {
-        "schema": CASE_SCHEMA, "case_id": case.case_id, "kind": case.kind,
-        "instance": case.instance, "grid": {k: v for k, v in case.grid}, "seed": case.seed,
-        "backend": case.backend, "repeat": case.repeat, "settings": case.settings,
-    }
-    for col in RESULT_COLUMNS:
-        rec[col] = out.get(col)
-    rec["metrics"] = dict(out.get("metrics", {}))
-    if "x" in out:
-        rec["x"] = out["x"]
-    return rec
-
-
-def _solve(sc: Any, case: Case) -> dict[str, Any]:
-    from uamopt import backends, formulations
-    from uamopt.result import finalize
-
-    model = formulations.build(sc, source=case.instance)
-    b = backends.get(case.backend, sc.family)
-    settings = {**b.defaults, **case.settings}
-    if "seed" in b.defaults:  # only backends that take a seed get one
-        settings["seed"] = case.seed
-    res = finalize(model, b.solve(model, settings))  # judged by the model, not the backend
-    d = res.to_dict()
-    metrics = {k: v for k, v in res.extras.items()
-               if isinstance(v, (int, float, bool)) and not k.endswith("_s")}
-    return {**{k: d[k] for k in ("status", "success", "fun", "max_violation", "solve_time_s",
-                                  "nit", "message")}, "x": d["x"], "metrics": metrics}
-
-
-def _channel(sc: Any, case: Case) -> dict[str, Any]:
-    """Cheap built-in kind: the instance's phase scheme along the straight Fig. 9 pass."""
-    from uamopt.channel_report import straight_pair
-    from uamopt.formulations._common import channel_params_from as channel_params
-    from uamopt.formulations._common import interferer_from as interferer
-    from uamopt.physics.channel import data_rate
-
-    t0 = time.perf_counter()
-    _, ris_xy, ac_xy = straight_pair(sc)
-    scheme = sc.ris.phase_scheme
-    res = sc.ris.resolution_rad if scheme in ("discrete", "optimal-discrete") else None
-    rate = data_rate(None, ris_xy, ac_xy, channel_params(sc), scheme, res, interferer(sc))
-    mbps = rate / 1e6
-    return {"status": "ok", "success": True, "solve_time_s": time.perf_counter() - t0,
-            "metrics": {"mean_rate_mbps": float(mbps.mean()), "min_rate_mbps": float(mbps.min()),
-                        "max_rate_mbps": float(mbps.max())}}
-
-
-def simulator() -> Callable[..., Any] | None:
-    """The simulator entry point used by kind 'simulate', or None while it is missing.
-
-    Contract: ``uamopt.sim.simulate(scenario, seed=int[, planner=name])`` returns a
-    :class:`~uamopt.sim.logs.SimLog`; it writes no files."""
-    try:
-        import uamopt.sim as sim
-    except ImportError:  # pragma: no cover - the package exists in the tree
-        return None
-    fn = getattr(sim, "simulate", None)
-    return fn if callable(fn) else None
-
-
-def sim_metrics(log: Any) -> dict[str, float]:
-    """Scalar, deterministic summaries of a SimLog: :func:`uamopt.metrics.summary`
-    flattened to dotted names (``ipr.1.5``, ``time_to_restore_s.max``, ...; None -> NaN)
-    plus the high-layer data rate [Mbit/s]. No timings: metric columns must be equal
-    between two runs."""
-    import numpy as np
-
-    from uamopt.metrics import summary
-
-    rate = np.asarray(log.rate_bps, dtype=float)
-    finite = rate[np.isfinite(rate)]
-    out: dict[str, float] = {
-        "mean_rate_mbps": float(finite.mean() / 1e6) if finite.size else float("nan"),
-        "min_rate_mbps": float(finite.min() / 1e6) if finite.size else float("nan"),
-    }
-    out.update(_flatten(summary(log)))
-    return out
-
-
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
-    flat: dict[str, float] = {}
-    for k, v in d.items():
-        name = f"{prefix}{k}"
-        if isinstance(v, dict):
-            flat.update(_flatten(v, f"{name}."))
-        elif v is None:
-            flat[name] = float("nan")
-        elif isinstance(v, (bool, int, float)):
-            flat[name] = float(v)
-    return flat
-
-
-def _simulate(sc: Any, case: Case) -> dict[str, Any]:
-    fn = simulator()
-    if fn is None:
-        raise RuntimeError("the simulator (uamopt.sim.simulate) is not available")
-    kw: dict[str, Any] = {"seed": case.seed}
-    if case.backend:  # for kind 'simulate', a backend is the P4 planner of the large slots
-        kw["planner"] = case.backend
-    t0 = time.perf_counter()
-    log = fn(sc, **kw)
-    return {"status": "ok", "success": True, "solve_time_s": time.perf_counter() - t0,
-            "metrics": sim_metrics(log)}
-
-
-_RUNNERS: dict[str, Callable[[Any, Case], dict[str, Any]]] = {
-    "solve": _solve, "channel": _channel, "simulate": _simulate,
-}
 
 
 # ------------------------------------------------------------------- results folder
@@ -284,7 +84,7 @@ def _is_temp(p: Path) -> bool:
 
 
 def _identity(study: Study, cases: list[Case]) -> dict[str, Any]:
-    from uamopt import __version__
+    from uamopt._version import __version__
 
     return {
         "schema": RESULTS_SCHEMA, "study_id": study.study_id, "name": study.spec.name,
@@ -342,6 +142,15 @@ def _cell(v: Any) -> Any:
 
 
 # ---------------------------------------------------------------------- executors
+def pool_map(fn: Callable[[Any], Any], items: list[Any], workers: int) -> list[Any]:
+    """``[fn(x) for x in items]`` in up to ``workers`` spawned processes, in order."""
+    if workers <= 1 or len(items) <= 1:
+        return [fn(x) for x in items]
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding threads
+    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx) as ex:
+        return list(ex.map(fn, items))
+
+
 @contextmanager
 def _local(n_workers: int) -> Iterator[Callable[[list[Case]], Iterator[dict[str, Any]]]]:
     if n_workers <= 1:
@@ -405,7 +214,7 @@ def _future_record(case: Case, result: Callable[[], dict[str, Any]]) -> dict[str
     try:
         return result()
     except Exception as exc:
-        return _record(case, {"status": CRASHED, "success": False,
+        return record(case, {"status": CRASHED, "success": False,
                               "message": f"{type(exc).__name__}: {exc}"})
 
 

@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from uamopt.io import atomic_savefig, atomic_write_csv, atomic_write_text
-from uamopt.netcalc_sim import simulate
 from uamopt.physics.netcalc import (
     LABELS,
     METHODS,
@@ -37,6 +36,7 @@ from uamopt.physics.netcalc import (
     scheme_bounds,
     schemes,
 )
+from uamopt.physics.netcalc_mc import simulate
 
 # Level at which a failure probability counts as "reached 1" (the bound and the
 # simulation approach 1 only asymptotically).
@@ -140,8 +140,6 @@ def _claims_loads(nc: Any, quick: bool) -> np.ndarray:
 def _plot(path: Path, nc: Any, b: Bounds, panel_loads: np.ndarray, eps: np.ndarray,
           abc: dict[str, np.ndarray], p_d: dict[str, dict[str, np.ndarray]],
           sim_loads: np.ndarray, sim_d: dict[str, Any]) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 4, figsize=(18, 4.2), constrained_layout=True)

@@ -28,15 +28,15 @@ from pathlib import Path
 from typing import Any
 
 from uamopt import backends
+from uamopt._toml import read_toml, require_schema
 from uamopt.backends.settings import check_settings
 from uamopt.errors import InputError
-from uamopt.scenario import read_toml, require_schema
 
 SCHEMA = "uamopt.solver/1"
 _KEYS = ("schema", "name", "backend", "families", "description", "settings")
 # The repository's solvers/ ships inside the package as uamopt/data/solvers (a symlink in
 # the source tree, real files in a wheel), so profile names resolve in any install.
-REPO_SOLVERS = Path(__file__).resolve().parent / "data" / "solvers"
+REPO_SOLVERS = Path(__file__).resolve().parents[1] / "data" / "solvers"
 
 
 @dataclass(frozen=True)

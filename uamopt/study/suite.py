@@ -10,8 +10,8 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from uamopt._toml import input_error, read_toml, require_schema
 from uamopt.errors import InputError
-from uamopt.scenario import read_toml, require_schema
 
 SCHEMA = "uamopt.suite/1"
 
@@ -43,10 +43,7 @@ def load(path: str | Path, _within: tuple[Path, ...] = ()) -> list[Path]:
     try:
         suite = Suite.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        field = ".".join(str(x) for x in err["loc"])
-        msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
-        raise InputError(msg, file=str(p), field=field) from None
+        raise input_error(exc, str(p)) from None
     out = []
     for k, rel in enumerate(suite.files):
         f = (p.parent / rel).resolve()

@@ -1,4 +1,4 @@
-"""Simulation state as a structure of arrays (one row per aircraft).
+"""Fleet state as a structure of arrays (one row per aircraft), and the switching states.
 
 Nothing here is module-level mutable state: every simulation owns its
 :class:`SimState`, so two simulations can run side by side in one process.
@@ -14,9 +14,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uamopt.errors import InputError
-from uamopt.physics.safety import conflicts, horizontal_safe_distance, layer_neighbours
+from uamopt.params import d_safe_of
+from uamopt.physics.safety import conflicts, layer_neighbours
 
-__all__ = ["IDLE", "PENDING", "SWITCHING", "SimState", "d_safe_of", "initial_state"]
+__all__ = ["IDLE", "PENDING", "SWITCHING", "SimState", "initial_state"]
 
 #: Switching states (column ``sw_state``).
 IDLE = 0  # flying in its layer under the CPF policy
@@ -79,13 +80,6 @@ class SimState:
     def copy(self) -> SimState:
         return SimState(**{k: (v.copy() if isinstance(v, np.ndarray) else v)
                            for k, v in self.__dict__.items()})
-
-
-def d_safe_of(speed_mps: FloatA, scenario) -> FloatA:
-    """Horizontal safe separation [m] for follower speeds ``speed_mps`` (paper eq. d^H_safe)."""
-    s = scenario.safety
-    return horizontal_safe_distance(np.abs(speed_mps), s.leader_decel_mps2, s.follower_decel_mps2,
-                                    s.detect_delay_s, s.react_delay_s)
 
 
 def initial_state(scenario) -> SimState:

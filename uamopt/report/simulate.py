@@ -5,7 +5,7 @@ Files (each written atomically: temporary file in the same directory, then ``os.
 * ``trajectories.csv``: one row per sample and active aircraft (state, fields, force, rate);
 * ``events.jsonl``: one JSON object per event (conflicts, switching, exits, planner failures);
 * ``slots.jsonl``: one record per large time slot (planner status, objective, solve time);
-* ``metrics.json``: :func:`uamopt.metrics.summary` plus the run's settings and timings;
+* ``metrics.json``: :func:`uamopt.sim.metrics.summary` plus the run's settings and timings;
 * ``trajectories.png`` (Fig. 10), ``velocity.png`` (Fig. 11 a, b), ``fields.png``
   (Fig. 12 a-f), ``data_rate.png`` (Fig. 9-like); ``animation.gif`` with ``animate``.
 """
@@ -19,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from uamopt import metrics as metrics_mod
-from uamopt.control.cpf_gradient import FIELD_NAMES, field_weights
-from uamopt.io import atomic_savefig, atomic_write, atomic_write_text
-from uamopt.sim.state import SWITCHING
+from uamopt.fleet import SWITCHING
+from uamopt.io import atomic_write, atomic_write_text
+from uamopt.params import FIELD_NAMES, field_weights
+from uamopt.report import figures
+from uamopt.sim import metrics as metrics_mod
 
 __all__ = ["write_simulation"]
 
@@ -55,104 +56,53 @@ def _trajectory_table(log, weights: np.ndarray) -> np.ndarray:
     return np.column_stack([np.asarray(c, dtype=float) for c in cols])
 
 
-def _save_fig(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    atomic_savefig(fig, path, dpi=120)
-    plt.close(fig)
-    return path
-
-
-def _masked(log, arr: np.ndarray) -> np.ndarray:
-    a = np.array(arr, dtype=float)
-    a[~log.active] = np.nan
-    return a
-
-
 def _figures(log, sc, out: Path, title: str) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    paths = []
     n = log.n_aircraft
-    cmap = plt.get_cmap("tab20" if n > 10 else "tab10")
-    colors = [cmap(i % cmap.N) for i in range(n)]
-    x, h = _masked(log, log.pos[..., 0]), _masked(log, log.pos[..., 1])
-    t = log.t_s
-    show = n <= 60  # beyond that, per-aircraft lines are noise: thin grey lines
+    colors = figures.aircraft_colors(n)
+    few = n <= figures.MANY_AIRCRAFT
+    paths = []
 
     # Fig. 10: trajectories
     fig, ax = plt.subplots(figsize=(9, 4))
-    for i in range(n):
-        ax.plot(x[:, i], h[:, i], lw=1.2 if show else 0.4, color=colors[i] if show else "0.4")
-    for hl in sc.layers.heights_m:
-        ax.axhline(hl, color="0.8", lw=0.8, ls="--", zorder=0)
-    sw = [e for e in log.events if e["type"] == "start"]
-    if sw:
-        ax.plot([e["x_m"] for e in sw], [sc.layers.heights_m[e["layer"]] for e in sw], "kv",
-                ms=5, label="switch start")
-        ax.legend(loc="upper left", fontsize=8)
-    ax.set(xlabel="x [m]", ylabel="height [m]", title=f"Trajectories ({title})",
-           xlim=(sc.airspace.x_min_m, sc.airspace.x_max_m))
-    paths.append(_save_fig(fig, out / "trajectories.png"))
+    starts = [(e["x_m"], sc.layers.heights_m[e["layer"]]) for e in log.events
+              if e["type"] == "start"]
+    figures.plot_trajectories(log, sc.layers.heights_m, ax, colors=colors,
+                              lw=1.2 if few else 0.4, switch_starts=starts)
+    ax.set(title=f"Trajectories ({title})", xlim=(sc.airspace.x_min_m, sc.airspace.x_max_m))
+    paths.append(figures.save(fig, out / "trajectories.png"))
 
     # Fig. 11: horizontal and vertical velocity
     fig, axs = plt.subplots(1, 2, figsize=(11, 4))
-    vx, vy = _masked(log, log.vel[..., 0]), _masked(log, log.vel[..., 1])
-    for i in range(n):
-        kw = dict(lw=1.0 if show else 0.4, color=colors[i] if show else "0.4")
-        axs[0].plot(t, vx[:, i], **kw)
-        axs[1].plot(t, vy[:, i], **kw)
-    axs[0].set(xlabel="t [s]", ylabel="v_x [m/s]", title="(a) horizontal velocity")
-    axs[1].set(xlabel="t [s]", ylabel="v_y [m/s]", title="(b) vertical velocity")
+    for c in (0, 1):
+        figures.plot_velocity(log, c, axs[c], colors=colors, lw=1.0 if few else 0.4)
     fig.suptitle(title)
-    fig.tight_layout()
-    paths.append(_save_fig(fig, out / "velocity.png"))
+    paths.append(figures.save(fig, out / "velocity.png"))
 
-    # Fig. 12: fields over time (weighted values; (a)/(b) total force magnitude)
-    w = field_weights(sc)
-    force = np.linalg.norm(log.force, axis=-1)
-    force_ng = np.linalg.norm(log.force - log.force_goal, axis=-1)
-    panels = [("(a) composite force |-grad F_total - consensus| [m/s^2]", force),
-              ("(b) ... without the goal field", force_ng),
-              ("(c) repulsive w3 F_repu", w[2] * log.fields[..., 2]),
-              ("(d) attractive w1 F_attr", w[0] * log.fields[..., 0]),
-              ("(e) stable w2 F_stab", w[1] * log.fields[..., 1]),
-              ("(f) layered w4 F_layer", w[3] * log.fields[..., 3])]
+    # Fig. 12: fields over time
     fig, axs = plt.subplots(2, 3, figsize=(14, 7))
-    for ax, (name, val) in zip(axs.ravel(), panels, strict=False):
-        v = _masked(log, val)
-        v[log.sw_state == SWITCHING] = np.nan
-        for i in range(n):
-            ax.plot(t, v[:, i], lw=0.9 if show else 0.3, color=colors[i] if show else "0.4")
-        ax.set(title=name, xlabel="t [s]")
-        ax.title.set_fontsize(9)
+    figures.plot_fields(log, field_weights(sc), axs, colors=colors)
     fig.suptitle(f"Composite potential field over time ({title})")
-    fig.tight_layout()
-    paths.append(_save_fig(fig, out / "fields.png"))
+    paths.append(figures.save(fig, out / "fields.png"))
 
     # Fig. 9-like: data rate of the high-layer aircraft
     fig, ax = plt.subplots(figsize=(9, 4))
-    r = _masked(log, log.rate_bps) / 1e6
+    r = np.where(log.active, log.rate_bps, np.nan) / 1e6
+    t = log.t_s
     for i in range(n):
         if np.any(np.isfinite(r[:, i])):
-            ax.plot(t, r[:, i], lw=1.0, color=colors[i] if show else "0.4", label=f"aircraft {i}"
-                    if show else None)
-    if show and np.any(np.isfinite(r)):
+            ax.plot(t, r[:, i], lw=1.0, color=colors[i], label=f"aircraft {i}" if few else None)
+    if few and np.any(np.isfinite(r)):
         ax.legend(fontsize=7, ncol=2)
     ax.set(xlabel="t [s]", ylabel="rate [Mbit/s]",
            title=f"Data rate BS -> high-layer aircraft via RIS ({sc.ris.mounting}, "
                  f"{sc.ris.phase_scheme})")
-    paths.append(_save_fig(fig, out / "data_rate.png"))
+    paths.append(figures.save(fig, out / "data_rate.png"))
     return paths
 
 
 def _animation(log, sc, out: Path, max_frames: int = 120) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
 

@@ -23,7 +23,7 @@ def check_instance(sc: scenario_mod.Scenario, source: str) -> None:
     if sc.family in formulations.FAMILIES:  # solve / compare build the model
         formulations.build(sc, source=source)
     elif sc.family == "scenario":  # simulate, slots, channel start the fleet
-        from uamopt.sim.state import initial_state
+        from uamopt.fleet import initial_state
 
         try:
             initial_state(sc)
@@ -33,7 +33,8 @@ def check_instance(sc: scenario_mod.Scenario, source: str) -> None:
 
 def check_file(path: Path) -> tuple[str, list[Path]]:
     """(what the file is, files it lists to check next); InputError when it is bad."""
-    from uamopt import profiles, suite
+    from uamopt.backends import profiles
+    from uamopt.study import suite
     from uamopt.study.spec import STUDY_SCHEMA, load_study
 
     src = str(path)

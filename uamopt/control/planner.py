@@ -33,13 +33,29 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uamopt.errors import InputError
-from uamopt.formulations._common import channel_params_from, interferer_from
+from uamopt.fleet import SimState
+from uamopt.params import channel_params_from, interferer_from
 from uamopt.physics import channel as ch
-from uamopt.sim.state import SimState
 
-__all__ = ["STATIONARY", "Planner"]
+__all__ = ["NO_PLANNER", "STATIONARY", "Planner", "check_planner", "planners"]
 
 STATIONARY = -2  # server index meaning "the stationary RIS"
+NO_PLANNER = "none"  # assignment and rates only, no P4 goals
+
+
+def planners() -> list[str]:
+    """The ``--planner`` choices: every backend that solves P4, then ``none``."""
+    from uamopt import backends
+
+    return [n for n in backends.names() if "p4" in backends.get(n).families] + [NO_PLANNER]
+
+
+def check_planner(name: str) -> None:
+    """InputError (field ``--planner``) unless ``name`` is a planner."""
+    known = planners()
+    if name not in known:
+        raise InputError(f"unknown planner {name!r}; known: {', '.join(known)}",
+                         field="--planner")
 
 FloatA = NDArray[np.float64]
 IntA = NDArray[np.int64]
@@ -68,7 +84,7 @@ class Planner:
         self.horizon_s = scenario.time.chi * scenario.time.dt_s
         self.n_candidates = int(n_candidates)
         self.backend_name = backend
-        if backend == "none":
+        if backend == NO_PLANNER:
             self.backend = None
             self.settings: dict[str, Any] = {}
         else:

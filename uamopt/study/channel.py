@@ -1,4 +1,4 @@
-"""`uamopt channel`: data rate against time per phase scheme, the Fig. 9 setting.
+"""The channel alone along a straight pass: data rate against time per phase scheme (Fig. 9).
 
 One low-layer RIS aircraft and one high-layer aircraft fly straight at their layers'
 expected speeds from the scenario's first aircraft of each layer, for the scenario's
@@ -10,22 +10,21 @@ trajectory optimisation here: this is the channel alone (the simulator adds P4).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from uamopt.formulations._common import channel_params_from as channel_params
-from uamopt.formulations._common import interferer_from as interferer
-from uamopt.io import atomic_savefig, atomic_write_csv
+from uamopt.params import channel_params_from as channel_params
+from uamopt.params import interferer_from as interferer
 from uamopt.physics.channel import Interferer, rate_timeseries
 from uamopt.scenario import Scenario
 
 # Fig. 9's schemes; docs/assumptions.md A7: the paper lists "pi, pi/3, pi/3, ..."; we read pi/2.
 RESOLUTIONS = {"pi": 1.0, "pi/2": 1 / 2, "pi/3": 1 / 3, "pi/4": 1 / 4, "pi/6": 1 / 6, "pi/12": 1 / 12}
 CASES = ("airborne", "airborne-interference", "stationary")
+PAPER_STATIONARY = (400.0, 100.0)  # the paper's stationary RIS [m], when the scenario has none
 
 
 def schemes_for(sc: Scenario) -> dict[str, tuple[str, float | None]]:
+    """Fig. 9's phase schemes by label: (scheme, resolution [rad] or None)."""
     out: dict[str, tuple[str, float | None]] = {"continuous": ("continuous", None),
                                                 "fixed": ("fixed", None)}
     for label, xi in RESOLUTIONS.items():
@@ -49,11 +48,12 @@ def straight_pair(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def rates_by_case(sc: Scenario) -> tuple[np.ndarray, dict[str, dict[str, np.ndarray]], dict[str, np.ndarray]]:
+    """(times [s], {case: {scheme: rate [bit/s]}}, {track: positions [T, 2] m})."""
     params = channel_params(sc)
     t, ris_xy, ac_xy = straight_pair(sc)
     schemes = schemes_for(sc)
     jam = interferer(sc) or Interferer()
-    fixed_ris = np.asarray(sc.ris.stationary_position_m or (400.0, 100.0), dtype=float)
+    fixed_ris = np.asarray(sc.ris.stationary_position_m or PAPER_STATIONARY, dtype=float)
     ris_tracks = {"airborne": ris_xy, "airborne-interference": ris_xy,
                   "stationary": np.broadcast_to(fixed_ris, ris_xy.shape)}
     out = {
@@ -62,33 +62,3 @@ def rates_by_case(sc: Scenario) -> tuple[np.ndarray, dict[str, dict[str, np.ndar
         "stationary": rate_timeseries(ris_tracks["stationary"], ac_xy, params, schemes),
     }
     return t, out, {"ac": ac_xy, **ris_tracks}
-
-
-def write_channel_report(sc: Scenario, out_dir: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t, rates, tracks = rates_by_case(sc)
-    written: list[Path] = []
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), sharey=False)
-    for ax, case in zip(axes, CASES):
-        series = rates[case]
-        names = list(series)
-        rows = zip(t, tracks[case][:, 0], tracks["ac"][:, 0], *(series[n] / 1e6 for n in names))
-        written.append(atomic_write_csv(out_dir / f"channel_{case}.csv",
-                                        ["t_s", "x_ris_m", "x_aircraft_m", *[f"{n} [Mb/s]" for n in names]],
-                                        rows))
-        for n in names:
-            ax.plot(t, series[n] / 1e6, label=n, lw=1.2 if n != "continuous" else 2.0)
-        ax.set_title(case)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("data rate [Mb/s]")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle("Data rate from the BS to the high-layer aircraft (straight flight, Fig. 9 setting)")
-    fig.tight_layout()
-    written.append(atomic_savefig(fig, out_dir / "channel.png", dpi=120))
-    plt.close(fig)
-    return written

@@ -1,7 +1,11 @@
-"""The ``uamopt`` command.
+"""The ``uamopt`` command: the typer app and every command's options.
 
 Every command that reads a file goes through :mod:`uamopt.scenario`; bad input is an
-:class:`~uamopt.errors.InputError`, printed as one line on stderr with exit status 2.
+:class:`~uamopt.errors.InputError`, printed as one line on stderr with exit status 2 by
+:mod:`uamopt.cli.common` (the only place that does). The work behind ``solve`` /
+``compare``, ``slots`` and ``study`` lives in :mod:`uamopt.cli.solve`,
+:mod:`uamopt.cli.slots` and :mod:`uamopt.cli.study`; everything else calls
+:mod:`uamopt.report` directly.
 """
 
 from __future__ import annotations
@@ -9,6 +13,7 @@ from __future__ import annotations
 import errno
 import functools
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
@@ -17,6 +22,8 @@ import typer
 from typer.exceptions import TyperException
 
 from uamopt import scenario as scenario_mod
+from uamopt.cli.common import EXIT_INPUT, load_scenario, out_dir, split_list
+from uamopt.control import POLICIES, check_policy
 from uamopt.errors import InputError
 
 app = typer.Typer(
@@ -26,12 +33,9 @@ app = typer.Typer(
     help="RIS-aided trajectory optimisation in layered Urban Air Mobility.",
 )
 
-EXIT_INPUT = 2
-
-
 def _print_version(value: bool) -> None:
     if value:
-        from uamopt import __version__
+        from uamopt._version import __version__
 
         typer.echo(f"uamopt {__version__}")
         raise typer.Exit()
@@ -45,22 +49,11 @@ def _root(
     """RIS-aided trajectory optimisation in layered Urban Air Mobility."""
 
 
-def _load(file: Path | None) -> scenario_mod.Scenario:
-    return scenario_mod.default() if file is None else scenario_mod.load(file)
-
-
-def _out_dir(out: Path) -> Path:
-    """Check ``--out``; the writers create it only once their input is valid, so bad
-    input leaves no folder behind."""
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a directory", file=str(out), field="--out")
-    return out
-
 
 @app.command()
 def validate(files: list[Path] = typer.Argument(..., help="Instance files (TOML).")) -> None:
     """Check instance files (or suites, with every instance they list); one line per file."""
-    from uamopt.validation import check_file
+    from uamopt.cli.validate import check_file
 
     bad = 0
     queue = list(files)
@@ -89,10 +82,10 @@ def channel(
     out: Path = typer.Option(Path("out/channel"), "--out", help="Output directory."),
 ) -> None:
     """Data rate against time for every phase scheme (Fig. 9 a-c): CSV and PNG."""
-    sc = _load(file)
-    from uamopt.channel_report import write_channel_report
+    sc = load_scenario(file)
+    from uamopt.report.channel import write_channel_report
 
-    written = write_channel_report(sc, _out_dir(out))
+    written = write_channel_report(sc, out_dir(out))
     for p in written:
         typer.echo(str(p))
 
@@ -105,10 +98,10 @@ def delay_bounds(
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the Monte-Carlo check."),
 ) -> None:
     """Network-calculus delay bounds with a Monte-Carlo check (Fig. 8), and claims.json."""
-    sc = _load(file)
-    from uamopt.delay_report import write_delay_bounds
+    sc = load_scenario(file)
+    from uamopt.report.delay import write_delay_bounds
 
-    summary = write_delay_bounds(sc, _out_dir(out), quick=quick, seed=seed)
+    summary = write_delay_bounds(sc, out_dir(out), quick=quick, seed=seed)
     typer.echo(json.dumps(summary, indent=2, default=str))
 
 
@@ -116,23 +109,22 @@ def delay_bounds(
 def simulate(
     file: Path | None = typer.Argument(None, help="Scenario file; default: the paper's scenario."),
     out: Path = typer.Option(Path("out/simulate"), "--out", help="Output directory."),
-    policy: str = typer.Option("gradient", "--policy", help="Small-time-scale policy: gradient | qp."),
-    planner: str = typer.Option("lattice", "--planner", help="P4 planner: pso | lattice | ipopt | none."),
+    policy: str = typer.Option("gradient", "--policy", help=f"Small-time-scale policy: {' | '.join(POLICIES)}."),
+    planner: str = typer.Option("lattice", "--planner", help="P4 planner: a P4 backend (lattice, pso, ipopt) or none."),
     no_switching: bool = typer.Option(False, "--no-switching", help="Disable layer switching (Alg. 3)."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the run's random generator."),
     animate: bool = typer.Option(False, "--animate", help="Also write animation.gif."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr."),
 ) -> None:
     """Fly the layered airspace (Alg. 2): trajectories, events, metrics.json, figures."""
-    if policy not in ("gradient", "qp"):
-        raise InputError(f"unknown policy {policy!r}; known: gradient, qp", field="--policy")
-    if planner not in ("pso", "lattice", "ipopt", "none"):
-        raise InputError(f"unknown planner {planner!r}; known: pso, lattice, ipopt, none",
-                         field="--planner")
-    sc = _load(file)
-    from uamopt.sim_report import write_simulation
+    from uamopt.control.planner import check_planner
 
-    summary = write_simulation(sc, _out_dir(out), policy=policy, planner=planner,
+    check_policy(policy)
+    check_planner(planner)
+    sc = load_scenario(file)
+    from uamopt.report.simulate import write_simulation
+
+    summary = write_simulation(sc, out_dir(out), policy=policy, planner=planner,
                                switching=not no_switching, seed=seed, animate=animate,
                                progress=progress)
     typer.echo(json.dumps(summary, indent=2, default=str))
@@ -145,9 +137,9 @@ def solve(
     json_out: bool = typer.Option(False, "--json", help="One JSON object instead of a summary."),
 ) -> None:
     """Solve one instance with one backend. Exit 0 solved, 1 not solved, 2 bad input."""
-    from uamopt import solve_cmd
+    from uamopt.cli.solve import solve_one
 
-    raise typer.Exit(solve_cmd.solve(file, solver, json_out))
+    raise typer.Exit(solve_one(file, solver, json_out))
 
 
 @app.command()
@@ -158,10 +150,9 @@ def compare(
     json_out: bool = typer.Option(False, "--json", help="A JSON list instead of a table."),
 ) -> None:
     """Solve one instance with several backends on identical inputs; one row each."""
-    from uamopt import solve_cmd
+    from uamopt.cli.solve import compare_many
 
-    raise typer.Exit(solve_cmd.compare(file, [s.strip() for s in solvers.split(",") if s.strip()],
-                                       repeat, json_out))
+    raise typer.Exit(compare_many(file, split_list(solvers), repeat, json_out))
 
 
 @app.command()
@@ -169,16 +160,15 @@ def slots(
     file: Path | None = typer.Argument(None, help="Scenario file; default: the paper's scenario."),
     out: Path = typer.Option(Path("out/slots"), "--out", help="Output directory."),
     backends: str = typer.Option("pso,lattice,ipopt", "--backends", help="Comma-separated P4 backends or profiles."),
-    policy: str = typer.Option("gradient", "--policy", help="Policy that flies the aircraft: gradient | qp."),
+    policy: str = typer.Option("gradient", "--policy", help=f"Policy that flies the aircraft: {' | '.join(POLICIES)}."),
     planner: str = typer.Option("lattice", "--planner", help="Planner that flies the aircraft."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the run."),
     quick: bool = typer.Option(False, "--quick", help="Only the first 5 s of the flight."),
 ) -> None:
     """Per-slot comparison along one flight: P4 backends per large slot, gradient vs QP per step."""
-    from uamopt.per_slot_cmd import run_per_slot
+    from uamopt.cli.slots import run_per_slot
 
-    raise typer.Exit(run_per_slot(file, out, [s.strip() for s in backends.split(",") if s.strip()],
-                                  policy, planner, seed, quick))
+    raise typer.Exit(run_per_slot(file, out, split_list(backends), policy, planner, seed, quick))
 
 
 @app.command()
@@ -191,7 +181,7 @@ def study(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr."),
 ) -> None:
     """Run or resume a sweep: instances x grid x seeds x backends -> DIR/results.csv."""
-    from uamopt.study_cmd import run_study
+    from uamopt.cli.study import run_study
 
     raise typer.Exit(run_study(file, out, workers, scheduler, dask, progress))
 
@@ -205,9 +195,9 @@ def reproduce(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bars on stderr."),
 ) -> None:
     """Every figure of the paper's Sec. V, report.md and claims.json, measured from our runs."""
-    from uamopt.reproduce import reproduce as run
+    from uamopt.report.reproduce import reproduce as run
 
-    res = run(_out_dir(out), quick=quick, seed=seed, workers=workers, progress=progress)
+    res = run(out_dir(out), quick=quick, seed=seed, workers=workers, progress=progress)
     held = sum(bool(c["holds"]) for c in res["claims"])
     typer.echo(f"{out}/report.md: {held} of {len(res['claims'])} claims hold "
                f"({res['timing_s'].get('total', float('nan')):.0f} s)")
@@ -227,6 +217,9 @@ def _fail(message: str, code: int = EXIT_INPUT) -> NoReturn:
 def main(argv: list[str] | None = None) -> None:
     """Entry point. Every failure is one line on stderr: bad input (a file, a field, an
     option, a usage error) exit 2; the exit status of a command otherwise."""
+    # The command writes figures to files and never shows them: a file backend, unless the
+    # user chose one. (Library code leaves the backend to its caller.)
+    os.environ.setdefault("MPLBACKEND", "Agg")
     try:
         rv = command().main(args=argv, prog_name="uamopt", standalone_mode=False)
         sys.stdout.flush()  # a full or closed stdout is reported here, not at exit

@@ -39,9 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uamopt.control.cpf_gradient import effective_layers
-from uamopt.physics.safety import layer_neighbours
-from uamopt.sim.state import SWITCHING
+from uamopt.fleet import SWITCHING
+from uamopt.physics.safety import effective_layers, layer_neighbours
 
 __all__ = [
     "adjacent_pairs",

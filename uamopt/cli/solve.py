@@ -6,10 +6,11 @@ Both load the instance (:func:`uamopt.scenario.load`), build its model once
 
 Exit status: 0 every solve succeeded (status optimal or feasible); 1 a solver ran
 but did not succeed (infeasible, iteration limit, ...: the status is reported, not a
-crash); 2 bad input (unknown solver, bad profile, bad file: one line on stderr).
+crash); bad input (unknown solver, bad profile, bad file) raises
+:class:`~uamopt.errors.InputError`, which the app reports as one line, exit 2.
 
 ``--solver`` takes a backend name (its defaults), a profile name from ``solvers/`` or
-a path to a profile ``.toml`` (:func:`uamopt.profiles.resolve`). Without it the
+a path to a profile ``.toml`` (:func:`uamopt.backends.profiles.resolve`). Without it the
 family's default is used (:data:`DEFAULT_SOLVER`).
 """
 
@@ -17,21 +18,20 @@ from __future__ import annotations
 
 import json
 import statistics
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from uamopt import formulations, profiles
+from uamopt import formulations
 from uamopt import scenario as scenario_mod
+from uamopt.backends import profiles
+from uamopt.cli.common import EXIT_FAILED, EXIT_OK
 from uamopt.errors import InputError
-from uamopt.result import Result, finalize
+from uamopt.result import FEAS_TOL, Result, finalize
 
-EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
 DEFAULT_SOLVER = {"p1": "ipopt", "p2": "ipopt", "p3": "ipopt", "p4": "lattice",
                   "cpf_qp": "osqp"}
-FEAS_TOL = 1e-6  # as uamopt.result.finalize
 
 
 def _jsonable(v: Any) -> Any:
@@ -67,11 +67,6 @@ def run(model: Any, spec: str) -> tuple[str, Result]:
     return label, finalize(model, backend.solve(model, settings), FEAS_TOL)
 
 
-def _error(exc: InputError) -> int:
-    print(f"uamopt: error: {exc}", file=sys.stderr)
-    return EXIT_INPUT
-
-
 def _fmt(v: Any) -> str:
     if v is None:
         return "-"
@@ -80,13 +75,10 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def solve(file: str | Path, solver: str | None = None, json_out: bool = False) -> int:
+def solve_one(file: str | Path, solver: str | None = None, json_out: bool = False) -> int:
     """``uamopt solve FILE [--solver NAME|PROFILE.toml] [--json]``; returns the exit code."""
-    try:
-        sc, model = _load(file)
-        label, res = run(model, solver or DEFAULT_SOLVER.get(sc.family, "ipopt"))
-    except InputError as exc:
-        return _error(exc)
+    sc, model = _load(file)
+    label, res = run(model, solver or DEFAULT_SOLVER.get(sc.family, "ipopt"))
     row = _row(sc.name, sc.family, label, res, model)
     if json_out:
         print(json.dumps(row, indent=2))
@@ -102,8 +94,8 @@ def solve(file: str | Path, solver: str | None = None, json_out: bool = False) -
     return EXIT_OK if res.success else EXIT_FAILED
 
 
-def compare(file: str | Path, solvers: list[str], repeat: int = 1,
-            json_out: bool = False) -> int:
+def compare_many(file: str | Path, solvers: list[str], repeat: int = 1,
+                 json_out: bool = False) -> int:
     """``uamopt compare FILE --solvers a,b [--repeat K] [--json]``; returns the exit code.
 
     One row per solver on the same model: status, fun, max_violation (the model's own
@@ -111,26 +103,23 @@ def compare(file: str | Path, solvers: list[str], repeat: int = 1,
     and ``gap_to_best = fun - min fun`` over rows feasible within 1e-6 (None otherwise).
     """
     if repeat < 1:
-        return _error(InputError(f"must be >= 1, got {repeat}", field="--repeat"))
+        raise InputError(f"must be >= 1, got {repeat}", field="--repeat")
     specs = [s.strip() for s in solvers if s.strip()]
     if not specs:
-        return _error(InputError("no solver given", field="--solvers"))
-    try:
-        sc, model = _load(file)
-        resolved = [profiles.resolve(s, model.family) for s in specs]  # all errors first
-        rows = []
-        for backend, settings, label in resolved:
-            times, res = [], None
-            for _ in range(repeat):
-                res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
-                times.append(res.solve_time_s)
-            assert res is not None
-            row = _row(sc.name, sc.family, label, res, model)
-            row["solve_time_s"] = statistics.median(times)
-            row["repeat"] = repeat
-            rows.append(row)
-    except InputError as exc:
-        return _error(exc)
+        raise InputError("no solver given", field="--solvers")
+    sc, model = _load(file)
+    resolved = [profiles.resolve(s, model.family) for s in specs]  # all errors first
+    rows = []
+    for backend, settings, label in resolved:
+        times, res = [], None
+        for _ in range(repeat):
+            res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
+            times.append(res.solve_time_s)
+        assert res is not None
+        row = _row(sc.name, sc.family, label, res, model)
+        row["solve_time_s"] = statistics.median(times)
+        row["repeat"] = repeat
+        rows.append(row)
     feasible = [r["max_violation"] <= FEAS_TOL and np.isfinite(r["fun"]) for r in rows]
     best = min((r["fun"] for r, ok in zip(rows, feasible, strict=True) if ok), default=None)
     for r, ok in zip(rows, feasible, strict=True):

@@ -1,0 +1,5 @@
+"""``python -m uamopt.cli ...``: the same as the ``uamopt`` command."""
+
+from uamopt.cli.app import main
+
+main()

@@ -1,0 +1,34 @@
+"""What every ``uamopt`` command shares: exit codes and argument helpers.
+
+Bad input anywhere below a command is an :class:`~uamopt.errors.InputError`; it reaches
+the user only through :func:`uamopt.cli.app.main` (one line ``uamopt: error: FILE:
+FIELD: what``, exit status :data:`EXIT_INPUT`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from uamopt import scenario as scenario_mod
+from uamopt.errors import InputError
+
+#: Exit status: done / a solver or case ran but did not succeed / bad input.
+EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
+
+
+def load_scenario(file: Path | None) -> scenario_mod.Scenario:
+    """The instance in ``file``, or the built-in paper preset when no file is given."""
+    return scenario_mod.default() if file is None else scenario_mod.load(file)
+
+
+def out_dir(out: Path) -> Path:
+    """Check ``--out``; the writers create it only once their input is valid, so bad
+    input leaves no folder behind."""
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a directory", file=str(out), field="--out")
+    return out
+
+
+def split_list(text: str) -> list[str]:
+    """``a, b,c`` -> ``["a", "b", "c"]`` (empty items dropped)."""
+    return [s.strip() for s in text.split(",") if s.strip()]

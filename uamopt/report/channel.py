@@ -1,0 +1,38 @@
+"""`uamopt channel`: the Fig. 9 straight-flight rates (:mod:`uamopt.study.channel`) as
+one CSV per case and ``channel.png``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from uamopt.io import atomic_savefig, atomic_write_csv
+from uamopt.scenario import Scenario
+from uamopt.study.channel import CASES, rates_by_case
+
+
+def write_channel_report(sc: Scenario, out_dir: Path) -> list[Path]:
+    """Write ``channel_<case>.csv`` and ``channel.png`` into ``out_dir``; the paths."""
+    import matplotlib.pyplot as plt
+
+    t, rates, tracks = rates_by_case(sc)
+    written: list[Path] = []
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), sharey=False)
+    for ax, case in zip(axes, CASES):
+        series = rates[case]
+        names = list(series)
+        rows = zip(t, tracks[case][:, 0], tracks["ac"][:, 0], *(series[n] / 1e6 for n in names))
+        written.append(atomic_write_csv(out_dir / f"channel_{case}.csv",
+                                        ["t_s", "x_ris_m", "x_aircraft_m", *[f"{n} [Mb/s]" for n in names]],
+                                        rows))
+        for n in names:
+            ax.plot(t, series[n] / 1e6, label=n, lw=1.2 if n != "continuous" else 2.0)
+        ax.set_title(case)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("data rate [Mb/s]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Data rate from the BS to the high-layer aircraft (straight flight, Fig. 9 setting)")
+    fig.tight_layout()
+    written.append(atomic_savefig(fig, out_dir / "channel.png", dpi=120))
+    plt.close(fig)
+    return written

@@ -1,0 +1,146 @@
+"""The flight figures of the paper (Figs. 10-12), each drawn once.
+
+Every function draws into ``ax`` (a new figure's axes when None) and returns the axes,
+so ``uamopt simulate``, ``uamopt reproduce`` and a notebook draw the same picture. The
+``flight`` argument is anything with the :class:`~uamopt.sim.logs.SimLog` arrays
+``t_s [T]``, ``pos``, ``vel``, ``force``, ``force_goal`` ``[T, N, 2]``, ``fields [T, N,
+5]``, ``layer``, ``sw_state`` ``[T, N]`` and ``active [T, N]`` (a SimLog, or the
+reproduction's :class:`~uamopt.study.reproduce.flights.Flight`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uamopt.fleet import SWITCHING
+from uamopt.io import atomic_savefig
+
+__all__ = ["FIELD_PANELS", "aircraft_colors", "field_panel_values", "plot_field",
+           "plot_fields", "plot_trajectories", "plot_velocity", "save"]
+
+#: Fig. 12's panels: title and what is plotted (weighted field values; (a)/(b) the CPF
+#: force magnitude [m/s^2], with and without the goal field)
+FIELD_PANELS: tuple[str, ...] = (
+    "(a) |total force| [m/s^2]", "(b) |total force without goal| [m/s^2]",
+    "(c) repulsive w3 F_repu", "(d) attractive w1 F_attr", "(e) stable w2 F_stab",
+    "(f) layered w4 F_layer",
+)
+
+
+def _axes(ax: Any, figsize: tuple[float, float] = (9, 4)) -> Any:
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(figsize=figsize)[1]
+
+
+MANY_AIRCRAFT = 60  # beyond this, per-aircraft colours are noise: thin grey lines
+
+
+def aircraft_colors(n: int) -> list[Any]:
+    """One colour per aircraft (grey for all beyond :data:`MANY_AIRCRAFT`)."""
+    import matplotlib.pyplot as plt
+
+    if n > MANY_AIRCRAFT:
+        return ["0.4"] * n
+    cmap = plt.get_cmap("tab20" if n > 10 else "tab10")
+    return [cmap(i % cmap.N) for i in range(n)]
+
+
+def _line_kw(colors: Sequence[Any] | None, i: int, lw: float) -> dict[str, Any]:
+    return {"lw": lw} if colors is None else {"lw": lw, "color": colors[i]}
+
+
+def _in_layer(flight: Any) -> np.ndarray:
+    return np.asarray(flight.active) & (np.asarray(flight.sw_state) != SWITCHING)
+
+
+def plot_trajectories(flight: Any, heights_m: Sequence[float], ax: Any = None, *,
+                      colors: Sequence[Any] | None = None, lw: float = 1.1,
+                      switch_starts: Sequence[tuple[float, float]] = ()) -> Any:
+    """Fig. 10: height [m] against x [m] of every aircraft while active; dashed layer
+    heights; ``switch_starts`` (x_m, h_m) marked with triangles."""
+    ax = _axes(ax)
+    act = np.asarray(flight.active)
+    x = np.where(act, flight.pos[..., 0], np.nan)
+    h = np.where(act, flight.pos[..., 1], np.nan)
+    for i in range(x.shape[1]):
+        ax.plot(x[:, i], h[:, i], **_line_kw(colors, i, lw))
+    for hl in heights_m:
+        ax.axhline(hl, color="0.8", lw=0.8, ls="--", zorder=0)
+    if len(switch_starts):
+        xs, hs = zip(*switch_starts, strict=True)
+        ax.plot(xs, hs, "kv", ms=5, label="switch start")
+        ax.legend(loc="upper left", fontsize=8)
+    ax.set(xlabel="x [m]", ylabel="height [m]")
+    return ax
+
+
+def plot_velocity(flight: Any, component: int, ax: Any = None, *,
+                  colors: Sequence[Any] | None = None, lw: float = 0.9) -> Any:
+    """Fig. 11: velocity component 0 (v_x, a) or 1 (v_y, b) [m/s] against t [s]."""
+    ax = _axes(ax)
+    v = np.where(np.asarray(flight.active), flight.vel[..., component], np.nan)
+    for i in range(v.shape[1]):
+        ax.plot(flight.t_s, v[:, i], **_line_kw(colors, i, lw))
+    name = ("(a) horizontal velocity", "(b) vertical velocity")[component]
+    ax.set(xlabel="t [s]", ylabel=("v_x [m/s]", "v_y [m/s]")[component], title=name)
+    return ax
+
+
+def field_panel_values(flight: Any, weights: np.ndarray) -> list[np.ndarray]:
+    """The ``[T, N]`` values of :data:`FIELD_PANELS`, NaN where an aircraft is not
+    flying in a layer (inactive or on a switch profile)."""
+    w = np.asarray(weights, dtype=float)
+    vals = [np.linalg.norm(flight.force, axis=-1),
+            np.linalg.norm(flight.force - flight.force_goal, axis=-1),
+            w[2] * flight.fields[..., 2], w[0] * flight.fields[..., 0],
+            w[1] * flight.fields[..., 1], w[3] * flight.fields[..., 3]]
+    inl = _in_layer(flight)
+    return [np.where(inl, v, np.nan) for v in vals]
+
+
+def plot_field(t_s: np.ndarray, values: np.ndarray, title: str, ax: Any = None, *,
+               colors: Sequence[Any] | None = None, lw: float = 0.8,
+               fleet_mean: bool = False) -> Any:
+    """One Fig. 12 panel: ``values [T, N]`` against t [s], optionally the fleet mean."""
+    ax = _axes(ax)
+    for i in range(values.shape[1]):
+        ax.plot(t_s, values[:, i], **_line_kw(colors, i, lw))
+    if fleet_mean:
+        with np.errstate(all="ignore"):
+            ax.plot(t_s, np.nanmean(values, axis=1), color="k", lw=2.0, label="fleet mean")
+    ax.set(title=title, xlabel="t [s]")
+    ax.title.set_fontsize(9)
+    return ax
+
+
+def plot_fields(flight: Any, weights: np.ndarray, axes: Any = None, *,
+                colors: Sequence[Any] | None = None, fleet_mean: bool = False) -> Any:
+    """Fig. 12 a-f on a 2 x 3 grid of axes (a new figure when None); the axes."""
+    if axes is None:
+        import matplotlib.pyplot as plt
+
+        axes = plt.subplots(2, 3, figsize=(14, 7))[1]
+    for ax, title, v in zip(np.ravel(axes), FIELD_PANELS, field_panel_values(flight, weights),
+                            strict=True):
+        plot_field(flight.t_s, v, title, ax, colors=colors, fleet_mean=fleet_mean)
+    if fleet_mean:
+        np.ravel(axes)[0].legend(fontsize=7)
+    return axes
+
+
+def save(fig: Any, path: Path, dpi: int = 120) -> Path:
+    """Lay out ``fig``, write it to ``path`` atomically, close it; the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    try:
+        return atomic_savefig(fig, path, dpi=dpi)
+    finally:
+        plt.close(fig)

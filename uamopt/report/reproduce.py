@@ -1,0 +1,242 @@
+"""``uamopt reproduce``: run :mod:`uamopt.study.reproduce` and write every Sec. V figure,
+``fig9_rates.csv``, ``claims.json`` and ``report.md`` (layout in that module's docstring)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import platform
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from uamopt.io import atomic_write_csv, atomic_write_json, atomic_write_text
+from uamopt.report import figures
+from uamopt.report.delay import write_delay_bounds
+from uamopt.scenario import Scenario
+from uamopt.scenario import default as default_scenario
+from uamopt.study.reproduce.claims import (
+    fig8_claims,
+    fig9_claims,
+    fig10_claims,
+    fig11_claims,
+    fig12_claims,
+)
+from uamopt.study.reproduce.config import (
+    CONFIG_TITLES,
+    CONFIGS,
+    DEFAULT_SCHEME,
+    FIGURES,
+    FULL,
+    QUICK,
+    SCHEMES,
+    Claim,
+    Profile,
+    config_scenario,
+)
+from uamopt.study.reproduce.fig13 import fig13_claims, run_fig13
+from uamopt.study.reproduce.flights import Flight, fleet_rate, fly
+from uamopt.study.spec import instance_mapping
+
+__all__ = ["fig8", "reproduce"]
+
+
+def _plt():
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    return figures.save(fig, path, dpi=110)
+
+
+def _plot_fig9(path: Path, flights: dict, seed: int) -> Path:
+    plt = _plt()
+    fig, axs = plt.subplots(1, 3, figsize=(16, 4.4))
+    for ax, c in zip(axs, CONFIGS, strict=True):
+        for s in SCHEMES:
+            f = flights[(c, s, seed)]
+            ax.plot(f.t_s, fleet_rate(f), lw=2.0 if s == "continuous" else 1.0,
+                    ls="--" if s == "fixed" else "-", label=s)
+        ax.set(title=CONFIG_TITLES[c], xlabel="t [s]", ylabel="mean rate of served aircraft [Mb/s]")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=7)
+    fig.suptitle("Fig. 9: data rate BS -> high-layer aircraft during navigation (simulated flights)")
+    return _save(fig, path)
+
+
+def _plot_fig10(path: Path, flights: dict, seed: int, heights: tuple[float, ...]) -> Path:
+    plt = _plt()
+    fig, axs = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    for ax, c in zip(axs, CONFIGS, strict=True):
+        f = flights[(c, DEFAULT_SCHEME, seed)]
+        figures.plot_trajectories(f, heights, ax)
+        ax.set(title=f"{CONFIG_TITLES[c]}: {f.n_switch_starts} switch(es) started", xlabel="")
+    axs[-1].set_xlabel("x [m]")
+    fig.suptitle(f"Fig. 10: trajectories ({DEFAULT_SCHEME}, seed {seed})")
+    return _save(fig, path)
+
+
+def _plot_fig11(path: Path, f: Flight) -> Path:
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(12, 4))
+    colors = ["tab:blue" if f.layer[0, i] == 1 else "tab:red" for i in range(f.pos.shape[1])]
+    for c in (0, 1):
+        figures.plot_velocity(f, c, axs[c], colors=colors)
+    axs[0].set_title("(a) horizontal velocity (blue: started low, red: high)")
+    fig.suptitle(f"Fig. 11: airborne RIS, {DEFAULT_SCHEME}, seed {f.seed}")
+    return _save(fig, path)
+
+
+def _plot_fig12(path: Path, f: Flight) -> Path:
+    plt = _plt()
+    fig, axs = plt.subplots(2, 3, figsize=(14, 7))
+    figures.plot_fields(f, f.weights, axs, fleet_mean=True)
+    fig.suptitle(f"Fig. 12: composite potential field over time (airborne, {DEFAULT_SCHEME})")
+    return _save(fig, path)
+
+
+def _plot_fig13(path: Path, pooled: dict) -> Path:
+    plt = _plt()
+    sizes = sorted({n for n, _ in pooled})
+    fig, axs = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.8), squeeze=False)
+    for ax, n in zip(axs[0], sizes, strict=True):
+        for sw, style in ((True, "-o"), (False, "--s")):
+            p = pooled[(n, sw)]
+            td = [float(k) for k in p["ipr"]]
+            ax.plot(td, list(p["ipr"].values()), style, ms=3,
+                    label=f"{'with' if sw else 'without'} switching: t_dur(IPR=1) = "
+                          f"{p['t_dur_ipr1_s']:.1f} s ({p['n_conflicts']} conflicts)")
+        ax.set(title=f"{n} aircraft per layer", xlabel="t_dur [s]", ylabel="IPR", ylim=(-0.02, 1.05))
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Fig. 13: IPR vs duration threshold t_dur (pooled over seeds)")
+    return _save(fig, path)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return "—" if v is None else str(v)
+
+
+def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict[str, float]
+            ) -> str:
+    n_ok = sum(c["holds"] for c in claims)
+    lines = [
+        "# Reproduction of Sec. V (`uamopt reproduce`)", "",
+        f"Profile **{params['profile']['name']}**, seed {params['seed']}, "
+        f"{params['workers']} worker(s); {n_ok} of {len(claims)} claims hold. "
+        f"Total runtime {timing['total']:.0f} s. Every measured value below is computed by this "
+        "run (`claims.json`); the paper's figures are empty boxes, so only its text is compared.",
+        "", "## Claims", "", "| # | claim | paper | measured | holds | why |", "|---|---|---|---|---|---|"]
+    for i, c in enumerate(claims, 1):
+        why = c["why"].replace("|", "/")
+        lines.append(f"| {i} | {c['claim']} | {_fmt(c['paper'])} | {_fmt(c['measured'])} | "
+                     f"{'yes' if c['holds'] else '**no**'} | {why} |")
+    lines += ["", "## Figures", ""]
+    caps = {"fig8/fig8.png": "Fig. 8 a–d: delay bound vs failure probability, P{D > 1.5 s} vs load",
+            "fig9.png": "Fig. 9 a–c: data rate per phase scheme (simulated flights)",
+            "fig10.png": "Fig. 10 a–c: trajectories",
+            "fig11.png": "Fig. 11 a–b: horizontal / vertical velocity",
+            "fig12.png": "Fig. 12 a–f: composite potential field over time",
+            "fig13.png": "Fig. 13: IPR vs t_dur per fleet size, with and without switching"}
+    for fname in FIGURES:
+        lines += [f"### {caps[fname]}", "", f"![{caps[fname]}]({fname})", ""]
+    lines += ["## Parameters", "", "```json", json.dumps(params, indent=2, default=str), "```", "",
+              "## Runtime [s]", "", "| part | seconds |", "|---|---|"]
+    lines += [f"| {k} | {v:.1f} |" for k, v in timing.items()]
+    lines += ["", "Method and tolerances: `docs/reproduce.md` and the `uamopt.study.reproduce` docstring."]
+    return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------- reproduce
+def fig8(sc: Scenario, folder: Path, *, quick: bool, seed: int) -> list[Claim]:
+    """Write Fig. 8 (:func:`uamopt.report.delay.write_delay_bounds`) into ``folder``; its
+    claims as :func:`uamopt.study.reproduce.fig8_claims` states them."""
+    rep = write_delay_bounds(sc, folder, quick=quick, seed=seed)
+    with open(folder / "fig8_abc.csv", encoding="utf-8") as fh:
+        return fig8_claims(rep["claims"], list(csv.DictReader(fh)))
+
+
+def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = None,
+              progress: bool = True, profile: Profile | None = None,
+              scenario: Scenario | None = None) -> dict[str, Any]:
+    """Write every Sec. V figure, ``report.md`` and ``claims.json`` into ``out``.
+
+    Parameters
+    ----------
+    out : results folder (created). Re-running into it resumes the Fig. 13 study.
+    quick : :data:`QUICK` (a few minutes on 2 cores) instead of :data:`FULL`.
+    seed : base seed; flights use ``seed .. seed + n - 1``.
+    workers : processes for the flights and the study (default: the CPU count).
+    progress : a progress bar for the study (stderr).
+    profile : overrides ``quick`` (tests use :data:`TINY`).
+    scenario : the base scenario (default: the paper preset).
+
+    Returns
+    -------
+    dict
+        ``{"claims": [...], "files": {...}, "timing_s": {...}, "profile": ...}``.
+    """
+    t_all = time.perf_counter()
+    prof = profile or (QUICK if quick else FULL)
+    sc = scenario or default_scenario()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    nw = max(1, workers or os.cpu_count() or 1)
+    timing: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    claims = fig8(sc, out / "fig8", quick=prof.delay_quick, seed=seed)
+    timing["fig8 (delay bounds + Monte Carlo)"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    seeds = list(range(seed, seed + prof.n_seeds_flights))
+    jobs = [(c, s, seed) for c in CONFIGS for s in SCHEMES]
+    jobs += [(c, DEFAULT_SCHEME, s) for c in CONFIGS for s in seeds[1:]]
+    flights = fly(sc, jobs, duration_s=prof.flight_s, planner=prof.planner, workers=nw)
+    jam = config_scenario(sc, "interference").interference
+    timing["fig9-12 flights"] = time.perf_counter() - t0
+    rows = [(c, s, float(t), _fmt_rate(r)) for c in CONFIGS for s in SCHEMES
+            for t, r in zip(flights[(c, s, seed)].t_s, fleet_rate(flights[(c, s, seed)]),
+                            strict=True)]
+    files = {"fig9_rates": atomic_write_csv(out / "fig9_rates.csv",
+                                            ["case", "scheme", "t_s", "mean_rate_mbps"], rows)}
+    claims += fig9_claims(flights, seed, tuple(jam.position_m))
+    claims += fig10_claims(flights, seeds)
+    main = flights[("airborne", DEFAULT_SCHEME, seed)]
+    claims += fig11_claims(main, [flights[("airborne", DEFAULT_SCHEME, s)] for s in seeds],
+                           tuple(sc.layers.speeds_mps))
+    claims += fig12_claims(main)
+    files["fig9"] = _plot_fig9(out / "fig9.png", flights, seed)
+    files["fig10"] = _plot_fig10(out / "fig10.png", flights, seed, tuple(sc.layers.heights_m))
+    files["fig11"] = _plot_fig11(out / "fig11.png", main)
+    files["fig12"] = _plot_fig12(out / "fig12.png", main)
+
+    t0 = time.perf_counter()
+    pooled = run_fig13(sc, out / "fig13", prof, seed, workers=nw, progress=progress)
+    timing["fig13 study"] = time.perf_counter() - t0
+    claims += fig13_claims(pooled)
+    files["fig13"] = _plot_fig13(out / "fig13.png", pooled)
+    atomic_write_json(out / "fig13" / "pooled.json",
+                      [{"n_per_layer": n, "switching": sw, **v} for (n, sw), v in sorted(pooled.items())])
+
+    timing["total"] = time.perf_counter() - t_all
+    params = {"profile": asdict(prof), "seed": seed, "workers": nw,
+              "flight_wall_s": round(sum(f.wall_s for f in flights.values()), 2),
+              "scenario": instance_mapping(sc), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, "
+                                                    f"Python {platform.python_version()}"}
+    files["claims"] = atomic_write_json(out / "claims.json", claims)
+    files["report"] = atomic_write_text(out / "report.md", _report(out, claims, params, timing))
+    files["fig8"] = out / "fig8" / "fig8.png"
+    return {"claims": claims, "files": {k: str(v) for k, v in files.items()},
+            "timing_s": {k: round(v, 2) for k, v in timing.items()}, "profile": prof.name}
+
+
+def _fmt_rate(r: float) -> str:
+    return "" if not math.isfinite(r) else f"{r:.6g}"

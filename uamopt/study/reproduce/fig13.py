@@ -1,0 +1,156 @@
+"""Fig. 13: the sweep (kind ``simulate``) over fleet sizes x layer switching on/off,
+written as a resumable study, its pooled IPR curves and its claims."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uamopt._toml import dumps, value
+from uamopt.io import atomic_write_text
+from uamopt.params import d_safe_of
+from uamopt.scenario import Scenario
+from uamopt.study.cases import expand
+from uamopt.study.reproduce.config import PCT_TOL, TDUR_TOL_S, Claim, Profile, claim
+from uamopt.study.spec import instance_mapping, load_study
+from uamopt.study.sweep import load_done, run
+
+
+def fig13_fleet(sc: Scenario, n: int, seed: int) -> tuple[list[dict[str, Any]], float]:
+    """Aircraft list and airspace end [m] of the Fig. 13 instance with ``n`` per layer
+    (see the module docstring). N = 5 keeps the scenario's generator spacing."""
+    g = sc.aircraft.generator
+    base_s = g.spacing_m if g is not None else 150.0
+    base_j = g.jitter_m if g is not None else 15.0
+    base_n = g.n_per_layer if g is not None else 5
+    x0 = g.x0_m if g is not None else 50.0
+    layers = g.layers if g is not None else (1, 2)
+    rng = np.random.default_rng(seed)
+    out, last = [], x0
+    for layer in layers:
+        v = sc.layers.speeds_mps[layer]
+        ds = float(d_safe_of(np.array([v]), sc)[0])
+        if n <= base_n:  # the scenario's own fleet (the paper's 5 per layer)
+            s, j = base_s, base_j
+        else:  # packed into the same length, but never below 1.1 d_safe
+            s = max(base_s * base_n / n, 1.1 * ds)
+            j = min(base_j, 0.25 * (s - ds))
+        xs = x0 + s * np.arange(n) + rng.uniform(-j, j, n)
+        last = max(last, float(xs[-1]))
+        out += [{"x_m": round(float(x), 3), "layer": int(layer)} for x in xs]
+    run_out = sc.airspace.x_max_m - (x0 + (base_n - 1) * base_s)  # the paper's 1350 m
+    return out, max(sc.airspace.x_max_m, last + run_out)
+
+
+def write_fig13_study(sc: Scenario, folder: Path, profile: Profile, seed: int) -> Path:
+    """Write the Fig. 13 study (instances and study file) into ``folder``; returns the
+    study file. Deterministic bytes, so a re-run finds the same study identity."""
+    inst_dir = folder / "instances"
+    labels = []
+    for n in profile.fig13_sizes:
+        for s in range(seed, seed + profile.fig13_seeds):
+            data = instance_mapping(sc)
+            ac, x_max = fig13_fleet(sc, n, s)
+            data["aircraft"] = {"list": ac}
+            data["airspace"] = {**data["airspace"], "x_max_m": float(x_max)}
+            data["time"] = {**data["time"], "duration_s": float(profile.fig13_flight_s)}
+            data["name"] = f"fig13-n{n}-s{s}"
+            data.pop("netcalc", None)  # not used by the simulator; keeps the files short
+            label = f"instances/n{n:03d}-s{s}.toml"
+            path = inst_dir / Path(label).name
+            text = dumps(data)
+            if not path.is_file() or path.read_text(encoding="utf-8") != text:
+                atomic_write_text(path, text)
+            labels.append(label)
+    study = (f'schema = "uamopt.study/1"\nname = "fig13-{profile.name}"\n'
+             f'description = "Fig. 13: IPR vs t_dur per fleet size, with and without layer '
+             f'switching"\nkind = "simulate"\ninstances = {value(labels)}\n'
+             f'seeds = [{int(seed)}]\nbackends = [{json.dumps(profile.planner)}]\n\n[grid]\n'
+             f'"layer_switching.enabled" = [true, false]\n')
+    path = folder / "study.toml"
+    if not path.is_file() or path.read_text(encoding="utf-8") != study:
+        atomic_write_text(path, study)
+    return path
+
+
+def run_fig13(sc: Scenario, folder: Path, profile: Profile, seed: int, *,
+              workers: int | None, progress: bool) -> dict[tuple[int, bool], dict[str, Any]]:
+    """Run (or resume) the Fig. 13 study; returns pooled results per (N, switching):
+    ``n_conflicts``, ``ipr`` {t_dur: IPR}, ``t_dur_ipr1_s``, ``per_seed`` t_dur values."""
+    study = load_study(write_fig13_study(sc, folder, profile, seed))
+    res_dir = folder / "results"
+    run(study, res_dir, workers=workers, progress=progress)
+    recs = load_done(res_dir, expand(study))
+    pooled: dict[tuple[int, bool], dict[str, Any]] = {}
+    for case in expand(study):
+        r = recs.get(case.case_id)
+        if r is None or r.get("status") != "ok":
+            raise RuntimeError(f"Fig. 13 case {case.case_id} ({case.instance}) did not finish: "
+                               f"{(r or {}).get('message')}")
+        n = int(Path(case.instance).stem.split("-")[0][1:])
+        sw = bool(dict(case.grid)["layer_switching.enabled"])
+        m = r["metrics"]
+        p = pooled.setdefault((n, sw), {"n_conflicts": 0, "ipr_num": {}, "per_seed": [],
+                                        "switches": 0})
+        nc = int(m["n_conflicts"])
+        p["n_conflicts"] += nc
+        p["per_seed"].append(float(m["t_dur_ipr1_s"]))
+        p["switches"] += int(m.get("n_layer_switches_started", 0))
+        for key, v in m.items():
+            if key.startswith("ipr.") and key.count(".") == 2:
+                td = key[4:]
+                p["ipr_num"][td] = p["ipr_num"].get(td, 0.0) + nc * float(v)
+    for p in pooled.values():
+        nc = p["n_conflicts"]
+        p["ipr"] = {td: (v / nc if nc else 1.0) for td, v in sorted(p.pop("ipr_num").items(),
+                                                                   key=lambda kv: float(kv[0]))}
+        p["t_dur_ipr1_s"] = round(max(p["per_seed"]), 6)
+    return pooled
+
+
+def fig13_claims(pooled: dict[tuple[int, bool], dict[str, Any]]) -> list[Claim]:
+    sizes = sorted({n for n, _ in pooled})
+    t = {k: v["t_dur_ipr1_s"] for k, v in pooled.items()}
+    n0 = min(sizes)
+    out: list[Claim] = []
+    desc = "; ".join(f"N={n}: {t[(n, True)]:.1f} s with / {t[(n, False)]:.1f} s without "
+                     f"({pooled[(n, True)]['n_conflicts']}/{pooled[(n, False)]['n_conflicts']} "
+                     "conflicts)" for n in sizes)
+    out.append(claim(f"Fig. 13: t_dur(IPR=1) = 0.3 s with {n0} aircraft per layer (layer switching)",
+                      0.3, t[(n0, True)], abs(t[(n0, True)] - 0.3) <= TDUR_TOL_S + 1e-9,
+                      f"measured = longest conflict episode over the seeds [s], pooled curve; "
+                      f"holds within {TDUR_TOL_S:g} s. {desc}"))
+    red = {n: (100 * (1 - t[(n, True)] / t[(n, False)]) if t[(n, False)] > 0 else math.nan)
+           for n in sizes}
+    why66 = (f"measured = 100 (1 - t_dur(IPR=1) with / without switching) at N = {n0} [%] "
+             f"(with {t[(n0, True)]:.1f} s, without {t[(n0, False)]:.1f} s"
+             + ("; no conflict without switching, so no reduction is defined" if t[(n0, False)] == 0
+                else "") + f"); holds within {PCT_TOL:g} points")
+    ok66 = math.isfinite(red[n0]) and abs(red[n0] - 66.0) <= PCT_TOL
+    out.append(claim(f"Fig. 13: with {n0} per layer, layer switching shortens t_dur(IPR=1) by 66 %",
+                      66.0, red[n0], ok66, why66))
+    out.append(claim("Abstract: the time of safe separation restoration is lessened by 66 %",
+                      66.0, red[n0], ok66, why66 + " (the same measurement as Fig. 13's)"))
+    if 20 in sizes:
+        out.append(claim("Fig. 13: the airline is not saturated below 20 per layer "
+                          "(t_dur(IPR=1) < 0.8 s at 20)", "< 0.8", t[(20, True)],
+                          t[(20, True)] < 0.8, "measured = t_dur(IPR=1) at N = 20 with switching"
+                                               " [s]; holds if < 0.8 s"))
+    big = [n for n in sizes if n >= 30]
+    if big:
+        lo = min(t[(n, True)] for n in big)
+        out.append(claim("Fig. 13: t_dur(IPR=1) >= 0.8 s above 30 aircraft per layer", 0.8, lo,
+                          lo >= 0.8 - 1e-9,
+                          f"measured = min over N in {big} of t_dur(IPR=1) with switching [s] "
+                          "(the paper's panels (c), (d)); holds if >= 0.8 s"))
+    diff = {n: t[(n, True)] - t[(n, False)] for n in sizes}
+    w = max(diff, key=lambda n: diff[n])
+    out.append(claim("Fig. 13: layer switching reduces t_dur(IPR=1) at every fleet size", "< 0",
+                      diff[w], diff[w] < 0,
+                      f"measured = max over N of (with - without switching) [s] (worst N = {w}); "
+                      "holds if < 0"))
+    return out
