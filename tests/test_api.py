@@ -32,7 +32,7 @@ def test_shipped_cvxpy_profiles_solve_to_optimality_without_warnings(profile: st
     tol_feas = 1e-10 stopped 'almost solved': optimal_inaccurate and a raw UserWarning)."""
     import warnings
 
-    from uamopt import profiles
+    from uamopt.backends import profiles
 
     sc = scenario.load("cpf_qp/paper")
     model = formulations.build(sc)
