@@ -82,10 +82,11 @@ def channel(
     out: Path = typer.Option(Path("out/channel"), "--out", help="Output directory."),
 ) -> None:
     """Data rate against time for every phase scheme (Fig. 9 a-c): CSV and PNG."""
+    out = out_dir(out)  # before any work
     sc = load_scenario(file)
     from uamopt.report.channel import write_channel_report
 
-    written = write_channel_report(sc, out_dir(out))
+    written = write_channel_report(sc, out)
     for p in written:
         typer.echo(str(p))
 
@@ -98,10 +99,11 @@ def delay_bounds(
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the Monte-Carlo check."),
 ) -> None:
     """Network-calculus delay bounds with a Monte-Carlo check (Fig. 8), and claims.json."""
+    out = out_dir(out)
     sc = load_scenario(file)
     from uamopt.report.delay import write_delay_bounds
 
-    summary = write_delay_bounds(sc, out_dir(out), quick=quick, seed=seed)
+    summary = write_delay_bounds(sc, out, quick=quick, seed=seed)
     typer.echo(json.dumps(summary, indent=2, default=str))
 
 
@@ -121,10 +123,11 @@ def simulate(
 
     check_policy(policy)
     check_planner(planner)
+    out = out_dir(out)
     sc = load_scenario(file)
     from uamopt.report.simulate import write_simulation
 
-    summary = write_simulation(sc, out_dir(out), policy=policy, planner=planner,
+    summary = write_simulation(sc, out, policy=policy, planner=planner,
                                switching=not no_switching, seed=seed, animate=animate,
                                progress=progress)
     typer.echo(json.dumps(summary, indent=2, default=str))
@@ -168,6 +171,7 @@ def slots(
     """Per-slot comparison along one flight: P4 backends per large slot, gradient vs QP per step."""
     from uamopt.cli.slots import run_per_slot
 
+    out_dir(out)
     raise typer.Exit(run_per_slot(file, out, split_list(backends), policy, planner, seed, quick))
 
 
@@ -183,6 +187,7 @@ def study(
     """Run or resume a sweep: instances x grid x seeds x backends -> DIR/results.csv."""
     from uamopt.cli.study import run_study
 
+    out_dir(out)
     raise typer.Exit(run_study(file, out, workers, scheduler, dask, progress))
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from uamopt import scenario as scenario_mod
-from uamopt.errors import InputError
+from uamopt.io import check_out_dir
 
 #: Exit status: done / a solver or case ran but did not succeed / bad input.
 EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
@@ -22,11 +22,10 @@ def load_scenario(file: Path | None) -> scenario_mod.Scenario:
 
 
 def out_dir(out: Path) -> Path:
-    """Check ``--out``; the writers create it only once their input is valid, so bad
-    input leaves no folder behind."""
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a directory", file=str(out), field="--out")
-    return out
+    """Check ``--out`` before any work (:func:`uamopt.io.check_out_dir`: under a file,
+    unwritable, a name too long, a dangling symlink); the writers create it only once
+    their input is valid, so bad input leaves no folder behind."""
+    return check_out_dir(out)
 
 
 def split_list(text: str) -> list[str]:

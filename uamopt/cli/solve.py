@@ -28,6 +28,7 @@ from uamopt import scenario as scenario_mod
 from uamopt.backends import profiles
 from uamopt.cli.common import EXIT_FAILED, EXIT_OK
 from uamopt.errors import InputError
+from uamopt.io import stdout_to_stderr
 from uamopt.result import FEAS_TOL, Result, finalize
 
 DEFAULT_SOLVER = {"p1": "ipopt", "p2": "ipopt", "p3": "ipopt", "p4": "lattice",
@@ -77,8 +78,9 @@ def _fmt(v: Any) -> str:
 
 def solve_one(file: str | Path, solver: str | None = None, json_out: bool = False) -> int:
     """``uamopt solve FILE [--solver NAME|PROFILE.toml] [--json]``; returns the exit code."""
-    sc, model = _load(file)
-    label, res = run(model, solver or DEFAULT_SOLVER.get(sc.family, "ipopt"))
+    with stdout_to_stderr():  # solver logs (IPOPT print_level, ...) never mix with ours
+        sc, model = _load(file)
+        label, res = run(model, solver or DEFAULT_SOLVER.get(sc.family, "ipopt"))
     row = _row(sc.name, sc.family, label, res, model)
     if json_out:
         print(json.dumps(row, indent=2))
@@ -113,7 +115,8 @@ def compare_many(file: str | Path, solvers: list[str], repeat: int = 1,
     for backend, settings, label in resolved:
         times, res = [], None
         for _ in range(repeat):
-            res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
+            with stdout_to_stderr():  # solver logs never mix with the table / JSON
+                res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
             times.append(res.solve_time_s)
         assert res is not None
         row = _row(sc.name, sc.family, label, res, model)

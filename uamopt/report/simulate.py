@@ -5,7 +5,8 @@ Files (each written atomically: temporary file in the same directory, then ``os.
 * ``trajectories.csv``: one row per sample and active aircraft (state, fields, force, rate);
 * ``events.jsonl``: one JSON object per event (conflicts, switching, exits, planner failures);
 * ``slots.jsonl``: one record per large time slot (planner status, objective, solve time);
-* ``metrics.json``: :func:`uamopt.sim.metrics.summary` plus the run's settings and timings;
+* ``metrics.json``: :func:`uamopt.sim.metrics.summary` plus the run's settings (results only);
+* ``timings.json``: its wall-clock numbers (:func:`uamopt.io.split_timings`);
 * ``trajectories.png`` (Fig. 10), ``velocity.png`` (Fig. 11 a, b), ``fields.png``
   (Fig. 12 a-f), ``data_rate.png`` (Fig. 9-like); ``animation.gif`` with ``animate``.
 """
@@ -20,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from uamopt.fleet import SWITCHING
-from uamopt.io import atomic_write, atomic_write_text
+from uamopt.io import atomic_write, atomic_write_text, split_timings
 from uamopt.params import FIELD_NAMES, field_weights
 from uamopt.report import figures
 from uamopt.sim import metrics as metrics_mod
@@ -144,7 +145,6 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
 
     out = Path(out_dir)
     sim = Simulator(scenario, policy=policy, planner=planner, switching=switching, seed=seed)
-    out.mkdir(parents=True, exist_ok=True)  # only once the scenario is known to be valid
     t0 = time.perf_counter()
     n_steps = sim.n_steps
     if progress and n_steps * sim.state.n >= 2000:
@@ -157,6 +157,7 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     else:
         log = sim.run()
     wall = time.perf_counter() - t0
+    out.mkdir(parents=True, exist_ok=True)  # only once the flight ended well (SimulationError)
     files: list[Path] = []
 
     table = _trajectory_table(log, field_weights(scenario))
@@ -181,7 +182,11 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     files.extend(_figures(log, scenario, out, title))
     if animate:
         files.append(_animation(log, scenario, out))
-    mpath = out / "metrics.json"
-    m["files"] = [str(p) for p in [*files, mpath]]
-    atomic_write_text(mpath, json.dumps(m, indent=2, default=_json_default) + "\n")
+    mpath, tpath = out / "metrics.json", out / "timings.json"
+    m["files"] = [str(p) for p in [*files, mpath, tpath]]
+    # Wall-clock numbers in their own file: metrics.json is the same bytes for the same
+    # seed, run to run (uamopt.io.split_timings moves every *_time_s / wall_time_s key).
+    results, timings = split_timings(json.loads(json.dumps(m, default=_json_default)))
+    atomic_write_text(tpath, json.dumps(timings, indent=2) + "\n")
+    atomic_write_text(mpath, json.dumps(results, indent=2) + "\n")
     return m

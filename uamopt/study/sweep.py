@@ -21,6 +21,8 @@ import json
 import math
 import multiprocessing
 import os
+import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -29,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from uamopt.errors import InputError
-from uamopt.io import atomic_write_csv, atomic_write_json
+from uamopt.io import atomic_write_csv, atomic_write_json, folder_lock, is_temp
+from uamopt.io import check_out_dir as io_check_out_dir
 from uamopt.study.cases import Case, expand
 from uamopt.study.kinds import CRASHED, RESULT_COLUMNS, record, run_case
 from uamopt.study.spec import Study, canonical_json
@@ -54,8 +57,7 @@ def check_out_dir(out: Path, study: Study) -> bool:
     """Refuse a folder that is not this study's; True if it already holds this study.
 
     Writes nothing."""
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a directory", file=str(out), field="--out")
+    io_check_out_dir(out)  # a path under a file, unwritable, a dangling symlink, ...
     marker = out / "study.json"
     # a temp file of an atomic write interrupted by a kill is not content
     if not out.exists() or all(_is_temp(p) for p in out.iterdir()):
@@ -66,7 +68,7 @@ def check_out_dir(out: Path, study: Study) -> bool:
                          file=str(out), field="--out")
     try:
         ident = json.loads(marker.read_text(encoding="utf-8"))
-        theirs, their_name = ident["study_id"], ident.get("name", "?")
+        theirs, their_name = str(ident["study_id"]), str(ident.get("name", "?"))
     except (OSError, ValueError, KeyError, TypeError):
         raise InputError("study.json is unreadable; refusing to write into this folder",
                          file=str(out), field="--out") from None
@@ -80,7 +82,7 @@ def check_out_dir(out: Path, study: Study) -> bool:
 
 
 def _is_temp(p: Path) -> bool:
-    return p.is_file() and p.name.startswith(".") and p.name.endswith(".tmp")
+    return p.is_file() and is_temp(p)
 
 
 def _identity(study: Study, cases: list[Case]) -> dict[str, Any]:
@@ -107,7 +109,9 @@ def load_done(out: Path, cases: list[Case]) -> dict[str, dict[str, Any]]:
             rec = json.loads(f.read_text(encoding="utf-8"))
         except (OSError, ValueError):
             continue  # atomic writes make this unlikely; recompute rather than trust it
-        if rec.get("case_id") == c.case_id and rec.get("status") != CRASHED:
+        # a record that is not an object (edited, or another tool's file) is recomputed
+        if isinstance(rec, dict) and rec.get("case_id") == c.case_id and \
+                rec.get("status") != CRASHED:
             done[c.case_id] = rec
     return done
 
@@ -147,7 +151,8 @@ def pool_map(fn: Callable[[Any], Any], items: list[Any], workers: int) -> list[A
     if workers <= 1 or len(items) <= 1:
         return [fn(x) for x in items]
     ctx = multiprocessing.get_context("spawn")  # no fork of a process holding threads
-    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx) as ex:
+    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx,
+                             initializer=exit_with_parent, initargs=(os.getpid(),)) as ex:
         return list(ex.map(fn, items))
 
 
@@ -158,7 +163,8 @@ def _local(n_workers: int) -> Iterator[Callable[[list[Case]], Iterator[dict[str,
         return
     # spawn, not fork: the coordinator may hold threads (progress bar, Dask) at this point
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
+                             initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
         def submit(cases: list[Case]) -> Iterator[dict[str, Any]]:
             futures = {pool.submit(run_case, c): c for c in cases}
             for fut in as_completed(futures):
@@ -209,13 +215,35 @@ def _dask(scheduler: str | None, n_workers: int | None, connect_timeout_s: float
             cluster.close()
 
 
+def exit_with_parent(parent: int, poll_s: float = 1.0) -> None:
+    """Pool initializer: end this worker when the coordinator (pid ``parent``, passed
+    in: a worker that starts after the coordinator died must not take its new parent
+    for it) is gone. After a ``kill -9`` of the coordinator nobody tells the workers;
+    they would wait on the task queue for ever (a Linux-only ``PR_SET_PDEATHSIG``
+    would not cover macOS)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="uamopt-exit-with-parent", daemon=True).start()
+
+
 def _future_record(case: Case, result: Callable[[], dict[str, Any]]) -> dict[str, Any]:
-    """A finished future's record; an infrastructure failure (dead worker) is a crash."""
+    """A finished future's record; an infrastructure failure (dead worker) is a crash.
+
+    The case is the one submitted, known here: a record that names another case (or
+    is not a record) is a crash too, never a file name chosen by the worker."""
     try:
-        return result()
+        rec = result()
     except Exception as exc:
         return record(case, {"status": CRASHED, "success": False,
                               "message": f"{type(exc).__name__}: {exc}"})
+    if not isinstance(rec, dict) or rec.get("case_id") != case.case_id:
+        return record(case, {"status": CRASHED, "success": False,
+                              "message": "the worker returned a record of another case"})
+    return rec
 
 
 # ---------------------------------------------------------------------------- run
@@ -250,13 +278,14 @@ def run(study: Study, out: Path, *, workers: int | None = None, scheduler: str |
 
     records = dict(done)
     n_run = 0
-    with executor as submit:  # a scheduler is reached here, before the first write
+    with executor as submit, folder_lock(out):  # a scheduler is reached before the first write
         if not existed:  # first, so a folder with anything of ours in it is identified
             atomic_write_json(out / "study.json", _identity(study, cases))
         cases_dir = out / "cases"
         cases_dir.mkdir(parents=True, exist_ok=True)
         with _progress_bar(progress, len(cases), len(done), study.spec.name) as advance:
             for rec in submit(pending) if pending else iter(()):
+                # the name is the case id of this process's case list (_future_record)
                 atomic_write_json(cases_dir / f"{rec['case_id']}.json", rec)
                 records[rec["case_id"]] = rec
                 n_run += 1
