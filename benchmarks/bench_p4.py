@@ -28,7 +28,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
     sc = scenario.from_mapping({"schema": "uamopt.problem/1", "ris": {"resolution_xi": a.xi}})
-    hz = sc.time.chi * sc.time.dt_s
+    slot = sc.time.chi * sc.time.dt_s
+    hz = sc.planning.horizon_s or slot  # P4 on the reachable set over its horizon
     names = ("lattice", "pso", "ipopt")
     solvers = {n: backends.get(n, "p4") for n in names}
     settings = {n: dict(solvers[n].defaults) for n in names}
@@ -38,7 +39,8 @@ def main() -> None:
     zero = {n: 0 for n in names}
     below = 0
     for _ in range(a.slots):
-        m = P4Model.from_positions(sc, (x_r, 100.0), (x_a, 200.0), hz)
+        m = P4Model.from_positions(sc, (x_r, 100.0), (x_a, 200.0), hz, ris_vel=45.0,
+                                   ac_vel=60.0)
         res = {}
         for n in names:
             t0 = time.perf_counter()
@@ -47,7 +49,7 @@ def main() -> None:
             rows[n].append((time.perf_counter() - t0, r.fun))
             zero[n] += r.fun <= 1e-12
         below += any(res[n].fun < res["lattice"].fun - 1e-15 for n in ("pso", "ipopt"))
-        x_r, x_a = x_r + 45.0 * hz, x_a + 60.0 * hz  # nominal flight to the next slot
+        x_r, x_a = x_r + 45.0 * slot, x_a + 60.0 * slot  # nominal flight to the next slot
     t_med = {n: statistics.median(t for t, _ in rows[n]) for n in names}
     f_med = {n: statistics.median(f for _, f in rows[n]) for n in names}
     print(f"P4 per slot, {a.slots} slots, xi = {a.xi:.6g} (resolution {a.xi:.4g} pi), "

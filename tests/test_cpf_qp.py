@@ -152,7 +152,8 @@ def test_block_diagonal_and_batch_equals_single():
     acc = model.first_accelerations(ra.x)
     for i in range(5):
         one = cpf_qp.CpfQp(scn, 1)
-        one.update(cpf_qp.CpfBatch(*(getattr(batch, f)[i:i + 1] for f in
+        one.update(cpf_qp.CpfBatch(*(None if getattr(batch, f) is None else
+                                     getattr(batch, f)[i:i + 1] for f in
                                      batch.__dataclass_fields__)))
         r = get("osqp").solve(one, OSQP_HIGH)
         np.testing.assert_allclose(one.first_accelerations(r.x)[0], acc[i], atol=1e-5)

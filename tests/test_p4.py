@@ -16,6 +16,10 @@ from uamopt.result import Status
 
 ROOT = Path(__file__).resolve().parents[1]
 P4_FILES = sorted((ROOT / "problems" / "p4").glob("*.toml"))
+# the paper's C1 ball over one slot (35 m): a lattice point is always reachable there
+PAPER_FILES = [p for p in P4_FILES if not p.stem.startswith("dynamics-")]
+DYNAMICS_FILES = [p for p in P4_FILES if p.stem.startswith("dynamics-")]
+PAPER = scenario.paper_literal_loop(scenario.default())
 
 
 def _model(path: Path) -> P4Model:
@@ -26,7 +30,18 @@ def _solve(name: str, model, **settings):
     return backends.get(name, "p4").solve(model, settings)
 
 
-@pytest.mark.parametrize("path", P4_FILES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", DYNAMICS_FILES, ids=lambda p: p.stem)
+def test_lattice_on_the_reachable_set_nobody_beats_it(path: Path) -> None:
+    m = _model(path)
+    lat = _solve("lattice", m)
+    assert lat.status is Status.OPTIMAL and lat.max_violation == 0.0
+    for name in ("pso", "ipopt"):
+        r = _solve(name, m)
+        assert r.fun >= lat.fun - 1e-15, name
+    assert np.all(lat.x >= m.full_lower) and np.all(lat.x <= m.full_upper)
+
+
+@pytest.mark.parametrize("path", PAPER_FILES, ids=lambda p: p.stem)
 def test_lattice_reaches_zero_and_nobody_beats_it(path: Path) -> None:
     m = _model(path)
     lat = _solve("lattice", m)
@@ -112,7 +127,7 @@ def test_boundary_case_is_reported_as_such() -> None:
 
 
 def test_infeasible_forward_flight_gives_statuses_not_crashes() -> None:
-    sc = scenario.default()
+    sc = PAPER
     m = P4Model(sc, (400.0, 100.0), (450.0, 200.0), x_max_m=420.0)  # aircraft past the end
     lat = _solve("lattice", m)
     assert lat.status is Status.INFEASIBLE and not lat.success
@@ -140,7 +155,7 @@ def test_stationary_ris_does_not_move_and_reach_is_exact() -> None:
     assert m.lower[0] == m.upper[0] == 400.0
     assert _solve("lattice", m).x[0] == 400.0
     # C1 with a height offset: horizontal reach sqrt(R^2 - dh^2)
-    m2 = P4Model(scenario.default(), (400.0, 90.0), (450.0, 200.0))
+    m2 = P4Model(PAPER, (400.0, 90.0), (450.0, 200.0))
     r = 70.0 * 0.5
     assert m2.upper[0] - m2.x_now[0] == pytest.approx(np.sqrt(r**2 - 10.0**2))
 

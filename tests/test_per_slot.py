@@ -21,7 +21,10 @@ P4_BACKENDS = ["pso", "lattice", "ipopt"]
 
 @pytest.fixture(scope="module")
 def flight() -> tuple[list[dict], list[ps.P4Instance], scenario_mod.Scenario]:
-    sc = scenario_mod.Scenario.model_validate({"time": {"duration_s": 2.0}})
+    # P4 over one slot, so that every slot plans (with a longer horizon a pair's goals
+    # stand until due and only those slots solve P4)
+    sc = scenario_mod.Scenario.model_validate({"time": {"duration_s": 2.0},
+                                               "planning": {"horizon_s": 0.5}})
     rows, inst = ps.run_per_slot_study(sc, P4_BACKENDS, policy="gradient", planner="lattice",
                                        seed=0)
     return rows, inst, sc
@@ -78,10 +81,14 @@ def test_lattice_never_worse(flight) -> None:
     for key, by in _p4(rows).items():
         lat = by["lattice"]
         assert lat["success"], key
+        # on the reachable set the optimum is often a box corner with a non-zero slope
+        # of f: a backend may gain up to |df/dx| (< 1 per m) times its accepted violation
+        slack = 1e-12
         for b, r in by.items():
             if r["success"]:
-                assert lat["objective"] <= r["objective"] + 1e-12, (key, b)
-        assert lat["gap_abs"] == 0.0
+                assert lat["objective"] <= r["objective"] + 1e-12 + r["max_violation"], (key, b)
+                slack = max(slack, 1e-12 + r["max_violation"])
+        assert lat["gap_abs"] <= slack
 
 
 def test_qp_cost_not_above_gradient_cost(flight) -> None:

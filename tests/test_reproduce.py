@@ -140,7 +140,9 @@ def test_fig10_11_12_claims_are_computed() -> None:
         # a little less dense: the first switch starts later (inside [3, 7] s)
         "late": _fig10_12(_sc(**{**DENSE, "aircraft.generator.spacing_m": 121.0})),
         "speeds": _fig10_12(_sc(**{"layers.speeds_mps": [30.0, 40.0, 55.0]})),
-        "goal": _fig10_12(_sc(**{"cpf.w_goal": 0.3})),
+        # the goal force: the reference-tracking gain (cpf.w_goal is the paper's
+        # fixed-point field, used by the paper-literal loop)
+        "goal": _fig10_12(_sc(**{"planning.track_time_s": 1.5, "planning.accel_mps2": 1.5})),
     }
     _assert_all_change(base, pert, {"Fig. 10": "dense", "vertical": "dense", "3 s and 7 s": "late",
                                     "Fig. 11(a)": "speeds", "Fig. 12": "goal"})

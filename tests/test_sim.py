@@ -116,7 +116,8 @@ def test_nan_in_state_names_step_and_aircraft() -> None:
 
 
 def test_planner_failure_keeps_last_goal(monkeypatch) -> None:
-    sc = _sc(time={"duration_s": 2.0})
+    # P4 over one slot: every slot re-plans, so the second slot's solves fail
+    sc = _sc(time={"duration_s": 2.0}, planning={"horizon_s": 0.5})
     sim = Simulator(sc, planner="lattice")
     real = sim.planner.backend
     calls = {"n": 0}

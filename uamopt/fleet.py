@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from uamopt.errors import InputError
 from uamopt.params import d_safe_of
+from uamopt.physics.kinematics import Reference
 from uamopt.physics.safety import conflicts, layer_neighbours
 
 __all__ = ["IDLE", "PENDING", "SWITCHING", "SimState", "initial_state"]
@@ -47,6 +48,10 @@ class SimState:
     sw_n, sw_ax, sw_ay : discrete switch plan (steps, horizontal accel, signed vertical
         amplitude [m/s^2]) of the running switch.
     goal : ``[N, 2]`` goal position s*_goal of the goal field [m]; NaN rows: no goal.
+    goal_due : ``[N]`` due time of the goal [s] (NaN: none).
+    ref_t0, ref_x0, ref_v0 : ``[N]`` planning time [s], horizontal position [m] and speed
+        [m/s] the goal's reference starts from (:meth:`reference`).
+    accel_prev : ``[N, 2]`` acceleration applied over the previous step [m/s^2].
     server : for a high-layer aircraft, the index of the RIS carrier serving it (-1 none).
     step : index of the current small time step.
     """
@@ -66,6 +71,12 @@ class SimState:
     sw_ay: FloatA
     goal: FloatA
     server: IntA
+    goal_due: FloatA
+    ref_t0: FloatA
+    ref_x0: FloatA
+    ref_v0: FloatA
+    accel_prev: FloatA
+    layer_speed: FloatA
     step: int = 0
 
     @property
@@ -76,6 +87,12 @@ class SimState:
     def in_layer(self) -> BoolA:
         """Aircraft that are active and flying in a layer (not on a switch profile)."""
         return self.active & (self.sw_state != SWITCHING)
+
+    def reference(self) -> Reference:
+        """Every aircraft's goal as a reference in time (NaN fields: no goal); after the
+        due time it flies at its layer's speed."""
+        return Reference(t0=self.ref_t0, x0=self.ref_x0, v0=self.ref_v0, goal=self.goal[:, 0],
+                         t_due=self.goal_due, v_after=self.layer_speed[self.layer])
 
     def copy(self) -> SimState:
         return SimState(**{k: (v.copy() if isinstance(v, np.ndarray) else v)
@@ -117,5 +134,8 @@ def initial_state(scenario) -> SimState:
         backoff=np.zeros(n, dtype=np.int64), window=np.full(n, w0, dtype=np.int64),
         req_step=np.full(n, -1, dtype=np.int64), sw_k=np.zeros(n, dtype=np.int64),
         sw_n=np.zeros(n, dtype=np.int64), sw_ax=np.zeros(n), sw_ay=np.zeros(n),
-        goal=np.full((n, 2), np.nan), server=np.full(n, -1, dtype=np.int64), step=0,
+        goal=np.full((n, 2), np.nan), server=np.full(n, -1, dtype=np.int64),
+        goal_due=np.full(n, np.nan), ref_t0=np.full(n, np.nan), ref_x0=np.full(n, np.nan),
+        ref_v0=np.full(n, np.nan), accel_prev=np.zeros((n, 2)),
+        layer_speed=np.asarray(scenario.layers.speeds_mps, dtype=float), step=0,
     )

@@ -232,6 +232,36 @@ class Cpf(_Section):
     qp_goal: Literal["horizon", "terminal"] = "horizon"
     # Acceleration effort weight [1/(m/s^2)^2 per step]; 0 = the paper (no such field).
     qp_w_accel: NonNegFloat = 0.0
+    # Comfort (docs/planning.md): weight on the change of acceleration between steps,
+    # ||a_k - a_{k-1}||^2 [1/(m/s^2)^2 per step] with a_{-1} the acceleration applied at
+    # the previous step; 0 = the paper.
+    qp_w_daccel: NonNegFloat = 2.0
+    # Gradient policy: rate limit on the change of the in-layer acceleration [m/s^3]
+    # (|a_k - a_{k-1}| <= jerk_max dt), lifted while the repulsive field acts; None = off.
+    jerk_max_mps3: PosFloat | None = 2.0
+
+
+class Planning(_Section):
+    """The large time scale: P4's feasible set and how its goals reach the policies
+    (docs/planning.md)."""
+
+    # "dynamics": positions the double integrator reaches over horizon_s from the
+    # current velocity with the QP's acceleration set, the speed bounds and the layer
+    # height; "paper": the paper's C1 ball (||s' - s|| <= v_max T), forward of x_now.
+    reach: Literal["dynamics", "paper"] = "dynamics"
+    # P4 horizon [s]; the goal is due at its end. None: one slot, chi * dt_s.
+    horizon_s: PosFloat | None = 2.0
+    # Acceleration P4 may plan with [m/s^2] (a comfort budget inside the QP's set);
+    # None: the whole set. The reachable set for the "goal in reach" check is the whole set.
+    accel_mps2: PosFloat | None = 0.5
+    # "reference": a goal is a position with a due time, tracked as a reference in time;
+    # "fixed": the paper's fixed-point goal field ||s - s_goal||^2.
+    goal: Literal["reference", "fixed"] = "reference"
+    # Gradient policy: time constant of the critically damped reference tracking [s].
+    track_time_s: PosFloat = 0.5
+    # QP policy: weight of the reference-tracking goal term (cpf.w_goal is the paper's
+    # fixed-point field; a reference is a plan to fly, weighted above the gap chase).
+    qp_w_track: NonNegFloat = 10.0
 
 
 class Time(_Section):
@@ -387,6 +417,7 @@ class Scenario(_Section):
     dynamics: Dynamics = Dynamics()
     cpf: Cpf = Cpf()
     time: Time = Time()
+    planning: Planning = Planning()
     layer_switching: LayerSwitching = LayerSwitching()
     aircraft: Aircraft = Aircraft(generator=AircraftGenerator())
     netcalc: Netcalc = Netcalc()
@@ -475,6 +506,16 @@ class Scenario(_Section):
         x = np.clip(x, self.airspace.x_min_m, self.airspace.x_max_m)
         layer = np.concatenate(ls) if ls else np.zeros(0, dtype=int)
         return x, layer, speeds[layer].astype(float)
+
+
+def paper_literal_loop(sc: Scenario) -> Scenario:
+    """The paper's loop, literally: P4 over one slot on the C1 ball, the goal a fixed
+    point, no comfort terms (``uamopt reproduce --loop paper``, docs/planning.md)."""
+    return sc.model_copy(update={
+        "planning": sc.planning.model_copy(update={"reach": "paper", "horizon_s": None,
+                                                   "accel_mps2": None, "goal": "fixed"}),
+        "cpf": sc.cpf.model_copy(update={"qp_w_daccel": 0.0, "jerk_max_mps3": None}),
+    })
 
 
 def default() -> Scenario:

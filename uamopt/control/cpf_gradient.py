@@ -16,7 +16,23 @@ with
 * ``F_layer = (h - h_m)^2`` with ``h_m`` the nearest layer height (the paper's piecewise
   definition for three layers, generalised to any number);
 * ``F_goal = ||s_i - s*_goal||^2`` for aircraft with a large-time-scale goal (the RIS carrier
-  and the aircraft it serves), 0 otherwise.
+  and the aircraft it serves), 0 otherwise. With goals as references in time
+  (``planning.goal = "reference"``, docs/planning.md) the simulator passes
+  ``reference = (r(t), r'(t), r''(t))``, where the aircraft should be now; then the goal
+  force is the critically damped tracking law ``r'' - k_p (x - r) - k_d (v_x - r')``
+  with ``k_p = 1/tau^2``, ``k_d = 2/tau`` (``tau = planning.track_time_s``) instead of
+  ``-w5 grad F_goal`` (F_goal is still logged as ``||s - r(t)||^2``), and it replaces the
+  attractive, stable and consensus terms along x for that aircraft: the reference is a
+  plan the aircraft can fly (P4's reachable set), so it is flown, not traded against
+  fields that were not part of the plan. The repulsive field still acts (separation
+  first) and the vertical fields are unchanged. The layer speed comes back through the
+  plan: P4's continuation point flies at the layer speed after the due time
+  (docs/planning.md).
+
+Comfort (:class:`CpfGradientPolicy`): the change of the in-layer acceleration between
+steps is rate limited, ``|a_k - a_{k-1}| <= cpf.jerk_max_mps3 dt`` (a documented filter;
+the paper's field has none); the limit is lifted for an aircraft whose repulsive field
+acts (separation first).
 
 docs/assumptions.md A18 (how ``-grad F`` mixes position and velocity fields) - decision:
 ``F_attr, F_repu, F_layer, F_goal`` depend on position and their negative gradient with
@@ -73,8 +89,10 @@ class FieldEval:
         the stable field w.r.t. ``v_i`` [field/(m/s)].
     weights : ``[5]`` (w1..w5).
     consensus : ``[N, 2]`` consensus acceleration ``-g sum_j (v_i - v_j)`` [m/s^2].
-    accel : ``[N, 2]`` ``-sum_k w_k grad_k + consensus`` [m/s^2], before any limit.
+    accel : ``[N, 2]`` ``-sum_k w_k grad_k + consensus`` (goal term: see goal_force) [m/s^2], before
+        any limit.
     d_safe : ``[N]`` the follower separation used [m].
+    goal_force : ``[N, 2]`` the goal force when references are given [m/s^2] (else None).
     """
 
     values: FloatA
@@ -83,11 +101,14 @@ class FieldEval:
     consensus: FloatA
     accel: FloatA
     d_safe: FloatA
+    goal_force: FloatA | None = None
 
     @property
     def force_goal(self) -> FloatA:
-        """Acceleration contributed by the goal field alone [m/s^2]."""
-        return -self.weights[4] * self.grad[:, 4, :]
+        """Acceleration contributed by the goal field alone [m/s^2] (the tracking law for
+        aircraft with a reference goal)."""
+        return -self.weights[4] * self.grad[:, 4, :] if self.goal_force is None \
+            else self.goal_force
 
     @property
     def total(self) -> FloatA:
@@ -135,7 +156,8 @@ def consensus_acceleration(x: FloatA, vel: FloatA, key: NDArray[np.int64], range
 
 def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
                     in_layer: NDArray[np.bool_], goal: FloatA, scenario,
-                    d_safe: FloatA | None = None) -> FieldEval:
+                    d_safe: FloatA | None = None,
+                    reference: tuple[FloatA, FloatA, FloatA] | None = None) -> FieldEval:
     """Evaluate the five fields, their gradients and the consensus term for all aircraft.
 
     Parameters
@@ -145,6 +167,8 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
     goal : ``[N, 2]`` goal positions [m], NaN rows for aircraft without a goal.
     scenario : the :class:`uamopt.scenario.Scenario` (weights, layers, safety).
     d_safe : optional ``[N]`` follower separations [m]; default from each own speed.
+    reference : optional ``(r, r_dot, r_ddot)`` ([N] each): the horizontal reference
+        position [m], speed [m/s] and acceleration [m/s^2] now (NaN: no reference); ``goal`` carries ``(r, h)``.
     """
 
     n = pos.shape[0]
@@ -199,7 +223,20 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
     cons = consensus_acceleration(x, vel, key, c.consensus_range_m, c.consensus_gain)
     cons[off] = 0.0
     accel = -np.einsum("k,nkd->nd", w, grad) + cons
-    return FieldEval(values=values, grad=grad, weights=w, consensus=cons, accel=accel, d_safe=ds)
+    goal_force = None
+    if reference is not None:
+        r_x, r_v, r_a = (np.asarray(a_, dtype=float) for a_ in reference)
+        has_ref = np.isfinite(r_x) & in_layer
+        tau = float(scenario.planning.track_time_s)
+        e = np.where(has_ref, x - np.where(has_ref, r_x, 0.0), 0.0)
+        de = np.where(has_ref, vel[:, 0] - np.where(has_ref, r_v, 0.0), 0.0)
+        goal_force = -w[4] * grad[:, 4, :]
+        goal_force[has_ref, 0] = (r_a - e / (tau * tau) - 2.0 * de / tau)[has_ref]
+        goal_force[has_ref, 1] = 0.0
+        accel = accel + w[4] * grad[:, 4, :] + goal_force
+        accel[has_ref, 0] = goal_force[has_ref, 0] - w[2] * grad[has_ref, 2, 0]
+    return FieldEval(values=values, grad=grad, weights=w, consensus=cons, accel=accel, d_safe=ds,
+                     goal_force=goal_force)
 
 
 def total_potential(pos: FloatA, vel: FloatA, layer, in_layer, goal, scenario,
@@ -226,12 +263,15 @@ def limit_acceleration(accel: FloatA, vel: FloatA, dt: float, a_max: float,
 
 
 class CpfGradientPolicy:
-    """``a = -grad F_total - sum I_ij (v_i - v_j)`` for the whole batch in one call."""
+    """``a = -grad F_total - sum I_ij (v_i - v_j)`` for the whole batch in one call, with
+    the comfort rate limit (module docstring)."""
 
     name = "gradient"
 
     def __init__(self, scenario) -> None:
         self.scenario = scenario
+        self.jerk_max = scenario.cpf.jerk_max_mps3
+        self.dt = scenario.time.dt_s
 
     def __call__(self, state, fields: FieldEval | None = None) -> FloatA:
         """Accelerations ``[N, 2]`` [m/s^2] for every aircraft flying in a layer (rows of
@@ -239,4 +279,9 @@ class CpfGradientPolicy:
         if fields is None:
             fields = evaluate_fields(state.pos, state.vel, state.layer, state.in_layer,
                                      state.goal, self.scenario)
-        return np.where(state.in_layer[:, None], fields.accel, 0.0)
+        a = fields.accel
+        if self.jerk_max is not None:
+            prev = state.accel_prev
+            limited = prev + clip_norm(a - prev, self.jerk_max * self.dt)
+            a = np.where((fields.values[:, 2] > 0.0)[:, None], a, limited)
+        return np.where(state.in_layer[:, None], a, 0.0)

@@ -44,7 +44,9 @@ class CpfQpPolicy:
         from uamopt.formulations.cpf_qp import CpfQp
 
         self.sc = scenario
-        self.model = CpfQp(scenario, int(n_aircraft))
+        ref = scenario.planning.goal == "reference"
+        self.model = CpfQp(scenario, int(n_aircraft),
+                           goal_weight=scenario.planning.qp_w_track if ref else None)
         self.backend = backends.get(backend, "cpf_qp")
         self.settings = dict(self.backend.defaults)
         # ADMM (osqp, osqp-blocks): a policy step needs a good point, not 1e-6
@@ -58,6 +60,7 @@ class CpfQpPolicy:
         self.accept_violation = 1e-2  # [m, m/s, m/s^2]: rows are in physical units
         self.settings.update(settings or {})
         self.fallback = CpfGradientPolicy(scenario)
+        self.reference_goals = scenario.planning.goal == "reference"
         self.n_fallbacks = 0
         self.last_status = ""
         self.last_solve_time_s = 0.0
@@ -77,6 +80,18 @@ class CpfQpPolicy:
         with np.errstate(invalid="ignore", divide="ignore"):
             cons = np.where(cnt[:, None] > 0, vsum / np.maximum(cnt, 1)[:, None], np.nan)
         lay = np.where(st.sw_state == SWITCHING, np.maximum(st.target, 0), st.layer)
+        goal_x_ref = speed_ref = None
+        if self.reference_goals:
+            # a goal as a reference in time: where the reference is at each predicted
+            # step, and its speed as the stable term's target (docs/planning.md)
+            n, dt = self.model.n, self.sc.time.dt_s
+            tk = st.step * dt + dt * np.arange(1, n + 1)
+            r = st.reference()
+            rx, rv, _ = type(r)(*(np.asarray(f)[:, None] for f in (
+                r.t0, r.x0, r.v0, r.goal, r.t_due, r.v_after))).at(tk[None, :])
+            has = inl & np.isfinite(st.goal[:, 0])
+            goal_x_ref = np.where(has[:, None], rx, np.nan)
+            speed_ref = np.where(has[:, None], rv, np.nan)
         return CpfBatch(
             pos=st.pos.copy(), vel=v, layer=lay.astype(np.int64),
             front_x=np.where(has_f, x[np.maximum(front, 0)], np.nan),
@@ -84,6 +99,7 @@ class CpfQpPolicy:
             rear_x=np.where(has_r, x[np.maximum(rear, 0)], np.nan),
             rear_vx=np.where(has_r, v[np.maximum(rear, 0), 0], np.nan),
             consensus_v=cons, goal=np.where(inl[:, None], st.goal, np.nan),
+            goal_x_ref=goal_x_ref, speed_ref=speed_ref, accel_prev=st.accel_prev.copy(),
         )
 
     def __call__(self, st, fields: FieldEval | None = None) -> FloatA:

@@ -13,11 +13,23 @@
   scenario's phase scheme at the current positions; pairs are taken in decreasing rate
   while both ends are free. A high-layer aircraft with no free carrier is unserved (rate
   NaN, no goal). Aircraft switching layers neither carry nor are served.
-* **Goals.** For each pair a :class:`uamopt.formulations.p4.P4Model` over the slot
-  ``chi dt`` is solved with the chosen backend; the solution ``(x_r, x_a)`` gives the goals
-  ``(x_r, h_low)`` and ``(x_a, h_high)`` of the goal field. A failed solve (status not
-  successful, or an exception) keeps the pair's previous goals and is logged
-  (``planner_failure`` event and the slot record); the aircraft keep flying.
+* **Goals.** For each pair a :class:`uamopt.formulations.p4.P4Model` over the P4
+  horizon ``planning.horizon_s`` (default one slot ``chi dt`` if unset) from the pair's
+  current positions *and velocities* is solved with the chosen backend; the solution
+  ``(x_r, x_a)`` gives the goals ``(x_r, h_low)`` and ``(x_a, h_high)``, due at
+  ``t + horizon``. With ``planning.goal = "reference"`` a goal is a reference in time
+  (:class:`uamopt.physics.kinematics.Reference` from the current state); P4's tie-break
+  point is where the pair's previous references put it at the new due time (the
+  continuity rule, docs/planning.md). A failed solve (status not successful, or an
+  exception) keeps the pair's previous goals and is logged (``planner_failure`` event
+  and the slot record); the aircraft keep flying. The slot record lists every planned
+  goal (``goals``: aircraft, x [m], due time [s]) and counts the goals outside the
+  reachable set of the whole acceleration set (``out_of_reach``). A reference goal
+  stands until it falls due: a pair (same carrier, same served aircraft) whose goals
+  are not yet due is not re-planned (status ``kept``); so with a horizon of several
+  slots P4 is solved once per horizon per pair, and no goal moves between slots.
+* **Seeds.** A randomised backend (``pso``) gets a seed derived from the run's seed,
+  the slot index and the served aircraft (``numpy.random.SeedSequence``).
 * **Phases / rate.** The RIS phases follow the scheme at every step (the phase
   configuration is electronic and cheap; what the large time scale moves is the
   trajectory: P4 places the pair where the discrete phases lose nothing). The logged
@@ -66,7 +78,7 @@ class Planner:
     ``none`` (assignment and rate only, no goals)."""
 
     def __init__(self, scenario, backend: str = "lattice", settings: dict[str, Any] | None = None,
-                 n_candidates: int = 2) -> None:
+                 n_candidates: int = 2, seed: int = 0) -> None:
         self.sc = scenario
         nl = len(scenario.layers.heights_m)
         if nl < 3:
@@ -81,7 +93,11 @@ class Planner:
         self.bs = np.asarray(scenario.base_station.position_m, dtype=float)
         self.scheme = scenario.ris.phase_scheme
         self.res = scenario.ris.resolution_rad
-        self.horizon_s = scenario.time.chi * scenario.time.dt_s
+        slot = scenario.time.chi * scenario.time.dt_s
+        hz = scenario.planning.horizon_s
+        self.horizon_s = float(slot if hz is None else hz)
+        self.reference_goals = scenario.planning.goal == "reference"
+        self.seed = int(seed)
         self.n_candidates = int(n_candidates)
         self.backend_name = backend
         if backend == NO_PLANNER:
@@ -93,6 +109,8 @@ class Planner:
             self.backend = backends.get(backend, "p4")
             self.settings = dict(self.backend.defaults)
             self.settings.update(settings or {})
+        self._pair_of: dict[int, int] = {}  # served aircraft -> carrier of its goals
+        self._seeded = self.backend is not None and "seed" in self.backend.defaults
         # per-aircraft last successful goals are kept in state.goal
 
     # ------------------------------------------------------------------ rates
@@ -158,20 +176,48 @@ class Planner:
         carriers, served = self.assign(st)
         events: list[dict[str, Any]] = []
         # goals only for the current pairs; everyone else loses the goal field
-        keep = st.goal.copy()
+        keep = (st.goal.copy(), st.goal_due.copy(), st.ref_t0.copy(), st.ref_x0.copy(),
+                st.ref_v0.copy())
+        cont_x = st.reference().at(t_s + self.horizon_s)[0] if self.reference_goals else None
         st.goal[:] = np.nan
+        for a in (st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0):
+            a[:] = np.nan
         statuses: dict[str, int] = {}
-        obj, t_solve, failures = 0.0, 0.0, 0
+        obj, t_solve, failures, out_of_reach = 0.0, 0.0, 0, 0
+        goals: list[list[float]] = []
         x_max = self.sc.airspace.x_max_m
+        slot = int(round(t_s / (self.sc.time.chi * self.sc.time.dt_s)))
+        t_due = t_s + self.horizon_s
+        eps = 1e-9
         for i, k in zip(carriers, served, strict=False):
             if self.backend is None:
                 continue
-            ris_xy = (self.sc.ris.stationary_position_m if i == STATIONARY else st.pos[i])
+            fixed = i == STATIONARY
+            if (self.reference_goals and self._pair_of.get(int(k)) == int(i)
+                    and keep[1][k] > t_s + eps and (fixed or keep[1][i] > t_s + eps)):
+                # the same pair with goals not yet due: they stand (a goal is a position
+                # with a due time, re-planned when it falls due or the pair changes)
+                for a in ([k] if fixed else [i, k]):
+                    for arr, old in zip((st.goal, st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0),
+                                        keep, strict=True):
+                        arr[a] = old[a]
+                statuses["kept"] = statuses.get("kept", 0) + 1
+                continue
+            ris_xy = (self.sc.ris.stationary_position_m if fixed else st.pos[i])
+            settings = dict(self.settings)
+            if self._seeded:
+                ss = np.random.SeedSequence([self.seed, slot, int(k)])
+                settings["seed"] = int(ss.generate_state(1)[0])
+            cont = None
+            if cont_x is not None:
+                cont = (np.nan if fixed else cont_x[i], cont_x[k])
             t0 = time.perf_counter()
             try:
                 model = P4Model(self.sc, ris_xy, st.pos[k], self.horizon_s, x_max_m=x_max,
-                                ris_layer=self.low, ac_layer=self.high)
-                res = self.backend.solve(model, dict(self.settings))
+                                ris_layer=self.low, ac_layer=self.high,
+                                ris_vel=None if fixed else st.vel[i], ac_vel=st.vel[k],
+                                continuation=cont)
+                res = self.backend.solve(model, settings)
                 ok = bool(res.success) and np.all(np.isfinite(res.x))
                 status = res.status.value
                 msg = res.message
@@ -179,18 +225,32 @@ class Planner:
                 ok, status, msg, res = False, "exception", f"{type(exc).__name__}: {exc}", None
             t_solve += time.perf_counter() - t0
             statuses[status] = statuses.get(status, 0) + 1
+            who = [k] if fixed else [i, k]
             if ok:
                 x = np.asarray(res.x, dtype=float).ravel()
                 obj += float(res.fun)
-                if i != STATIONARY:
-                    st.goal[i] = (x[0], self.heights[self.low])
-                st.goal[k] = (x[1], self.heights[self.high])
+                tol = 1e-6
+                out_of_reach += int(np.sum((x < model.full_lower - tol)
+                                           | (x > model.full_upper + tol)))
+                for a, xa, h in zip((i, k), x, (self.heights[self.low], self.heights[self.high]),
+                                    strict=True):
+                    if a == STATIONARY:
+                        continue
+                    st.goal[a] = (xa, h)
+                    st.goal_due[a] = t_due
+                    st.ref_t0[a] = t_s
+                    st.ref_x0[a], st.ref_v0[a] = st.pos[a, 0], st.vel[a, 0]
+                    goals.append([int(a), float(xa), float(t_due)])
+                self._pair_of[int(k)] = int(i)
             else:
                 failures += 1
-                for a in ([k] if i == STATIONARY else [i, k]):
-                    st.goal[a] = keep[a]
+                for a in who:
+                    for arr, old in zip((st.goal, st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0),
+                                        keep, strict=True):
+                        arr[a] = old[a]
                 events.append(dict(t_s=t_s, step=st.step, type="planner_failure", aircraft=int(k),
                                    carrier=int(i), status=status, message=msg))
         rec = dict(t_s=t_s, step=st.step, backend=self.backend_name, n_pairs=int(served.size),
-                   status=statuses, objective=obj, solve_time_s=t_solve, failures=failures)
+                   status=statuses, objective=obj, solve_time_s=t_solve, failures=failures,
+                   horizon_s=self.horizon_s, out_of_reach=out_of_reach, goals=goals)
         return rec, events

@@ -9,13 +9,20 @@ gradients, the dynamics link them), summed over the predicted states ``k = 1..N`
 
 * attractive  ``w_attr (x_pre(k) - x_k - d_safe,i)^2`` (two-sided; the paper's field
   is 0 inside ``d_safe``, but there the separation constraint already acts);
-* stable      ``w_stab ((v_x,k - v_layer)^2 + v_y,k^2)``;
+* stable      ``w_stab ((v_x,k - v_ref,k)^2 + v_y,k^2)``, ``v_ref,k`` the layer speed, or for
+  an aircraft tracking a goal reference the reference's speed at step ``k``
+  (``CpfBatch.speed_ref``);
 * layer       ``w_layer (h_k - h_layer)^2`` (the assigned layer, not the nearest one);
-* goal        ``w_goal ||s_k - s_goal||^2`` along the horizon or at ``k = N`` only;
+* goal        ``w_goal ||s_k - s_goal,k||^2`` along the horizon or at ``k = N`` only;
+  ``s_goal,k`` is the fixed goal (the paper) or, for a goal as a reference in time, where
+  the reference is at step ``k`` (``CpfBatch.goal_x_ref``; docs/planning.md);
 * consensus   ``consensus_gain ||v_k - v_bar||^2``, ``v_bar`` the neighbours' mean
   velocity (the paper's ``sum_j (v_i - v_j) = m_i (v_i - v_bar)``; a fixed weight keeps
   ``P`` constant, so the count ``m_i`` is not in the weight);
 * effort      ``qp_w_accel ||a_k||^2`` (0 by default: not in the paper);
+* comfort     ``qp_w_daccel ||a_k - a_{k-1}||^2`` for ``k = 0..N-1``, ``a_{-1}`` the
+  acceleration applied at the previous step (``CpfBatch.accel_prev``; not in the paper):
+  couples consecutive steps, so ``P`` is no longer diagonal (stored full, symmetric);
 * repulsive   replaced by the constraints ``x_pre(k) - x_k >= d_safe,i - s_f,k`` and
   ``x_k - x_fol(k) >= d_safe,fol - s_r,k`` with slacks ``s >= 0`` priced
   ``qp_slack_penalty * s`` (exact l1 penalty: the QP is always feasible, and the slack
@@ -90,6 +97,12 @@ class CpfBatch:
         rear_x, rear_vx: ``[M]`` following aircraft position [m] and speed [m/s].
         consensus_v: ``[M, 2]`` neighbours' mean velocity [m/s] (NaN: no neighbour).
         goal: ``[M, 2]`` goal position ``(x_m, h_m)`` from the large time scale (NaN: none).
+        goal_x_ref: optional ``[M, N]`` goal x at each predicted step [m] (a goal as a
+            reference in time; rows of aircraft without one are ignored).
+        speed_ref: optional ``[M, N]`` stable-field speed target per step [m/s] (NaN: the
+            layer speed).
+        accel_prev: optional ``[M, 2]`` acceleration applied at the previous step
+            [m/s^2] (None: zero).
     """
 
     pos: FloatArray
@@ -101,6 +114,9 @@ class CpfBatch:
     rear_vx: FloatArray
     consensus_v: FloatArray
     goal: FloatArray
+    goal_x_ref: FloatArray | None = None
+    speed_ref: FloatArray | None = None
+    accel_prev: FloatArray | None = None
 
     @property
     def m(self) -> int:
@@ -184,13 +200,15 @@ class _Params:
     w_goal: float
     w_cons: float
     w_accel: float
+    w_daccel: float
     rho: float
     accel_set: str
     goal_mode: str
     safety: dict[str, float]
 
 
-def _params(scenario: Any, horizon_steps: int | None = None) -> _Params:
+def _params(scenario: Any, horizon_steps: int | None = None,
+            goal_weight: float | None = None) -> _Params:
     c = scenario.cpf
     return _Params(
         n=int(horizon_steps if horizon_steps is not None else c.horizon_steps),
@@ -199,8 +217,10 @@ def _params(scenario: Any, horizon_steps: int | None = None) -> _Params:
         speeds=np.asarray(scenario.layers.speeds_mps, dtype=float),
         a_max=float(scenario.dynamics.a_max_mps2),
         v_max=float(scenario.dynamics.v_max_mps),
-        w_attr=c.w_attr, w_stab=c.w_stab, w_layer=c.w_layer, w_goal=c.w_goal,
-        w_cons=c.consensus_gain, w_accel=c.qp_w_accel, rho=c.qp_slack_penalty,
+        w_attr=c.w_attr, w_stab=c.w_stab, w_layer=c.w_layer,
+        w_goal=c.w_goal if goal_weight is None else float(goal_weight),
+        w_cons=c.consensus_gain, w_accel=c.qp_w_accel, w_daccel=c.qp_w_daccel,
+        rho=c.qp_slack_penalty,
         accel_set=c.qp_accel_set, goal_mode=c.qp_goal,
         safety=safety_params(scenario),
     )
@@ -226,12 +246,14 @@ class CpfQp:
     family = "cpf_qp"
 
     def __init__(self, scenario: Any, m: int, *, horizon_steps: int | None = None,
-                 name: str = "cpf_qp"):
+                 goal_weight: float | None = None, name: str = "cpf_qp"):
         if m < 1:
             raise ValueError(f"need at least one aircraft, got m={m}")
         self.name = name
         self.m = int(m)
-        self.par = _params(scenario, horizon_steps)
+        # goal_weight: the goal term's weight (default cpf.w_goal); the QP policy passes
+        # planning.qp_w_track when goals are references in time
+        self.par = _params(scenario, horizon_steps, goal_weight)
         self.n = self.par.n
         self._build_block()
         eye = sp.identity(self.m, format="csc")
@@ -315,9 +337,27 @@ class CpfQp:
         w[_V["ecx"]] = w[_V["ecy"]] = par.w_cons
         w[_V["ax"]] = w[_V["ay"]] = par.w_accel
         self._wdiag = w
-        # Upper triangle only, as OSQP wants; diagonal, so P itself. Explicit zeros
-        # (zero weights) are dropped: the weights are fixed at build time.
-        self._Pb = sp.diags(np.tile(2.0 * w, n), format="csc")
+        # Full symmetric P (OSQP takes its upper triangle). Explicit zeros (zero weights)
+        # are dropped: the weights are fixed at build time. The comfort term
+        # w_d sum_k ||a_k - a_{k-1}||^2 adds 2 w_d (4 w_d for k < N-1: a_k is in two
+        # differences) on the acceleration diagonal and -2 w_d between steps k-1, k.
+        Pb = sp.diags(np.tile(2.0 * w, n), format="csc")
+        wd = par.w_daccel
+        if wd > 0:
+            rr, cc, vv2 = [], [], []
+            for k in range(n):
+                for var in ("ax", "ay"):
+                    j = k * NV + _V[var]
+                    rr.append(j)
+                    cc.append(j)
+                    vv2.append(2.0 * wd * (2.0 if k < n - 1 else 1.0))
+                    if k > 0:
+                        i0 = (k - 1) * NV + _V[var]
+                        rr += [i0, j]
+                        cc += [j, i0]
+                        vv2 += [-2.0 * wd, -2.0 * wd]
+            Pb = Pb + sp.csc_matrix((vv2, (rr, cc)), shape=Pb.shape)
+        self._Pb = sp.csc_matrix(Pb)
         self._Pb.eliminate_zeros()
         # Constant bound template (slacks, speed, acceleration): copied at each update.
         lo = np.zeros((n, self.nrs))
@@ -349,10 +389,20 @@ class CpfQp:
         kt = dt * np.arange(1, n + 1)  # prediction times [s]
 
         q = np.zeros((m, n, NV))
-        q[:, :, _V["vx"]] = (-2.0 * par.w_stab * v_l)[:, None]
+        v_t = np.broadcast_to(v_l[:, None], (m, n))
+        if batch.speed_ref is not None:
+            sref = np.asarray(batch.speed_ref, dtype=float)
+            v_t = np.where(np.isfinite(sref), sref, v_t)
+        q[:, :, _V["vx"]] = -2.0 * par.w_stab * v_t
         q[:, :, _V["h"]] = (-2.0 * par.w_layer * h_l)[:, None]
         q[:, :, _V["sf"]] = q[:, :, _V["sr"]] = par.rho
-        self.constant = float(n * np.sum(par.w_stab * v_l**2 + par.w_layer * h_l**2))
+        self.constant = float(par.w_stab * np.sum(v_t**2) + n * np.sum(par.w_layer * h_l**2))
+        a_prev = np.zeros((m, 2)) if batch.accel_prev is None else \
+            np.nan_to_num(np.asarray(batch.accel_prev, dtype=float))
+        if par.w_daccel > 0:
+            q[:, 0, _V["ax"]] = -2.0 * par.w_daccel * a_prev[:, 0]
+            q[:, 0, _V["ay"]] = -2.0 * par.w_daccel * a_prev[:, 1]
+            self.constant += float(par.w_daccel * np.sum(a_prev**2))
 
         lo = np.broadcast_to(self._lo_t, (m, n, self.nrs)).copy()
         up = np.broadcast_to(self._up_t, (m, n, self.nrs)).copy()
@@ -391,7 +441,10 @@ class CpfQp:
         steps = np.ones(n, dtype=bool) if par.goal_mode == "horizon" else \
             (np.arange(n) == n - 1)
         ag = has_g & steps[None, :]
-        track("tgx", ag, np.broadcast_to(np.nan_to_num(batch.goal[:, :1]), (m, n)))
+        g_x = np.broadcast_to(np.nan_to_num(batch.goal[:, :1]), (m, n))
+        if batch.goal_x_ref is not None:
+            g_x = np.nan_to_num(np.asarray(batch.goal_x_ref, dtype=float))
+        track("tgx", ag, g_x)
         track("tgh", ag, np.broadcast_to(np.nan_to_num(batch.goal[:, 1:]), (m, n)))
         lo[:, :, r["sf"]] = -_INF
         up[:, :, r["sf"]] = np.where(af, tgt_f, _INF)
@@ -418,7 +471,7 @@ class CpfQp:
         self.z_ref = z_ref
         self.batch = batch
         self._cache = dict(h_l=h_l, v_l=v_l, tgt_f=tgt_f, tgt_r=tgt_r, af=af, ar=ar,
-                           ac=ac, ag=ag)
+                           ac=ac, ag=ag, v_t=v_t, g_x=g_x, a_prev=a_prev)
         # Feasible start: zero acceleration (coast), zero slack where separated.
         self.x0 = self._coast(batch) - z_ref
 
@@ -434,8 +487,8 @@ class CpfQp:
 
     # ----------------------------------------------------------------- accessors
     def qp(self) -> tuple[sp.csc_matrix, FloatArray, sp.csc_matrix, FloatArray, FloatArray]:
-        """``(P, q, A, l, u)`` of ``min 1/2 x'Px + q'x, l <= Ax <= u`` (``P`` upper = full,
-        diagonal). ``P`` and ``A`` are the same objects at every step."""
+        """``(P, q, A, l, u)`` of ``min 1/2 x'Px + q'x, l <= Ax <= u`` (``P`` full,
+        symmetric). ``P`` and ``A`` are the same objects at every step."""
         self._need_update()
         return self._P, self.q, self._A, self.l, self.u
 
@@ -494,9 +547,9 @@ class CpfQp:
         SF, SR = v["sf"], v["sr"]
         # objective, field by field
         attr = np.where(c["af"], (X - c["tgt_f"]) ** 2, 0.0)
-        stab = (VX - c["v_l"][:, None]) ** 2 + VY**2
+        stab = (VX - c["v_t"]) ** 2 + VY**2
         layer = (H - c["h_l"][:, None]) ** 2
-        gx = np.nan_to_num(b.goal[:, :1])
+        gx = c["g_x"]
         gh = np.nan_to_num(b.goal[:, 1:])
         goal = np.where(c["ag"], (X - gx) ** 2 + (H - gh) ** 2, 0.0)
         cvx = np.nan_to_num(b.consensus_v[:, :1])
@@ -505,6 +558,10 @@ class CpfQp:
         fun = (par.w_attr * attr.sum() + par.w_stab * stab.sum() + par.w_layer * layer.sum()
                + par.w_goal * goal.sum() + par.w_cons * cons.sum()
                + par.w_accel * (AX**2 + AY**2).sum() + par.rho * (SF.sum() + SR.sum()))
+        ap = c["a_prev"]
+        dax = np.diff(np.hstack([ap[:, :1], AX]), axis=1)
+        day = np.diff(np.hstack([ap[:, 1:], AY]), axis=1)
+        fun += par.w_daccel * float((dax**2 + day**2).sum())
         # auxiliary variables of inactive terms must be zero, active ones the residual
         e_res = [
             np.where(c["af"], v["ea"] - (X - c["tgt_f"]), v["ea"]),
@@ -571,6 +628,8 @@ class CpfCvxpy:
 
         hd0, vxd0, vy0 = par_("hd0", (m, 1)), par_("vxd0", (m, 1)), par_("vy0", (m, 1))
         cx, vl = par_("cx", (m, 1)), par_("vl", (m, 1))  # dt (v_layer - vx0), v_layer
+        sd = par_("sd", (m, n))  # stable-field target minus the layer speed
+        apx, apy = par_("apx", (m, 1)), par_("apy", (m, 1))  # previous acceleration
         ca_, ra_ = par_("ca", (m, n), True), par_("ra", (m, n))  # attr: c and c*r
         cc_, rcx, rcy = par_("cc", (m, n), True), par_("rcx", (m, n)), par_("rcy", (m, n))
         cg_, rgx, rgh = par_("cg", (m, n), True), par_("rgx", (m, n)), par_("rgh", (m, n))
@@ -579,7 +638,7 @@ class CpfCvxpy:
         ones = np.ones((1, n))
         cost = (
             cp.sum(cp.multiply(ca_, cp.square(Xd))) - 2 * cp.sum(cp.multiply(ra_, Xd))
-            + par.w_stab * (cp.sum_squares(VXd) + cp.sum_squares(VY))
+            + par.w_stab * (cp.sum_squares(VXd - sd) + cp.sum_squares(VY))
             + par.w_layer * cp.sum_squares(Hd)
             + cp.sum(cp.multiply(cg_, cp.square(Xd)) + cp.multiply(cg_, cp.square(Hd)))
             - 2 * cp.sum(cp.multiply(rgx, Xd) + cp.multiply(rgh, Hd))
@@ -589,6 +648,10 @@ class CpfCvxpy:
         )
         if par.w_accel > 0:
             cost = cost + par.w_accel * (cp.sum_squares(AX) + cp.sum_squares(AY))
+        if par.w_daccel > 0:
+            dax = cp.hstack([AX[:, :1] - apx, AX[:, 1:] - AX[:, :-1]]) if n > 1 else AX - apx
+            day = cp.hstack([AY[:, :1] - apy, AY[:, 1:] - AY[:, :-1]]) if n > 1 else AY - apy
+            cost = cost + par.w_daccel * (cp.sum_squares(dax) + cp.sum_squares(day))
 
         def prev(var: Any, first: Any) -> Any:
             return cp.hstack([first, var[:, :-1]]) if n > 1 else first
@@ -629,6 +692,9 @@ class CpfCvxpy:
         P["vy0"].value = b.vel[:, 1:].copy()
         P["cx"].value = par.dt * (vl - b.vel[:, :1])
         P["vl"].value = vl
+        P["sd"].value = c["v_t"] - vl
+        P["apx"].value = c["a_prev"][:, :1].copy()
+        P["apy"].value = c["a_prev"][:, 1:].copy()
         ca_ = np.where(c["af"], par.w_attr, 0.0)
         P["ca"].value = ca_
         P["ra"].value = ca_ * np.where(c["af"], c["tgt_f"] - xr, 0.0)
@@ -638,7 +704,7 @@ class CpfCvxpy:
         P["rcy"].value = cc_ * np.nan_to_num(b.consensus_v[:, 1:])
         cg_ = np.where(c["ag"], par.w_goal, 0.0)
         P["cg"].value = cg_
-        P["rgx"].value = cg_ * (np.nan_to_num(b.goal[:, :1]) - xr)
+        P["rgx"].value = cg_ * (c["g_x"] - xr)
         P["rgh"].value = cg_ * (np.nan_to_num(b.goal[:, 1:]) - hl)
         P["uf"].value = np.where(c["af"], c["tgt_f"] - xr, self.BIG)
         P["lr"].value = np.where(c["ar"], c["tgt_r"] - xr, -self.BIG)
@@ -659,7 +725,7 @@ class CpfCvxpy:
         z[:, :, _V["ea"]] = np.where(c["af"], X - c["tgt_f"], 0.0)
         z[:, :, _V["ecx"]] = np.where(c["ac"], VX - np.nan_to_num(b.consensus_v[:, :1]), 0.0)
         z[:, :, _V["ecy"]] = np.where(c["ac"], VY - np.nan_to_num(b.consensus_v[:, 1:]), 0.0)
-        z[:, :, _V["egx"]] = np.where(c["ag"], X - np.nan_to_num(b.goal[:, :1]), 0.0)
+        z[:, :, _V["egx"]] = np.where(c["ag"], X - c["g_x"], 0.0)
         z[:, :, _V["egh"]] = np.where(c["ag"], H - np.nan_to_num(b.goal[:, 1:]), 0.0)
         return z.reshape(-1) - md.z_ref
 

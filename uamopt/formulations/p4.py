@@ -22,11 +22,21 @@ Decision ``x = (x_r_next, x_a_next)`` [m], horizontal coordinates at ``t + horiz
 heights are fixed at the layers (C2). With a stationary RIS only the aircraft moves:
 ``x_r`` is kept in the vector but fixed by its bounds (``lower[0] == upper[0]``).
 
-Constraints:
+Constraints (the feasible set is a box in ``(x_r, x_a)``):
 
-* C1 (reach) ``||s_next - s_now|| <= v_max horizon_s``: with the height fixed at the
-  layer this is ``|dx| <= sqrt(R^2 - dh^2)`` (``dh`` = current height offset from the
-  layer, 0 in level flight); a box bound.
+* reach, ``planning.reach = "dynamics"`` (default): the horizontal positions the
+  simulator's double integrator reaches at ``t + horizon_s`` from the *current*
+  velocity (:func:`uamopt.physics.kinematics.reachable_interval`: ZOH steps of
+  ``dt_s``, ``0 <= v_x <= v_max`` after every step, ``|a_x|`` within the CPF QP's
+  acceleration set after the vertical acceleration that brings the aircraft onto its
+  layer height by the due time, capped by the planning budget ``planning.accel_mps2``).
+  Over 0.5 s at 5 m/s^2 that is +- 0.6 m around the coasting point: the paper's 35 m
+  box is mostly unreachable.
+* reach, ``planning.reach = "paper"``: C1 ``||s_next - s_now|| <= v_max horizon_s``:
+  with the height fixed at the layer this is ``|dx| <= sqrt(R^2 - dh^2)`` (``dh`` =
+  current height offset from the layer, 0 in level flight), forward of ``x_now``.
+* ``full_lower`` / ``full_upper`` (either reach) keep the dynamics' reachable set of the
+  whole acceleration set: what "every goal is reachable" is checked against.
 * C3 (forward flight) ``x_next > x_now``: written ``x_next >= x_now + min_advance_m``
   (default 1 mm) so that the feasible set is closed and a solver can attain it. The box
   starts at ``x_now``, so the thin band ``[x_now, x_now + eps)`` is infeasible: this is
@@ -47,6 +57,7 @@ from uamopt.errors import InputError
 from uamopt.formulations.problem import problem_table
 from uamopt.params import channel_params_from, interferer_from
 from uamopt.physics import channel as ch
+from uamopt.physics.kinematics import horizontal_accel_bound, reachable_interval
 
 FAMILY = "p4"
 
@@ -54,7 +65,11 @@ FAMILY = "p4"
 PROBLEM_KEYS: dict[str, tuple[str, Any]] = {
     "ris_x_m": ("float", 400.0),  # RIS carrier now (airborne only)
     "ac_x_m": ("float", 400.0),  # high-layer aircraft now
-    "horizon_s": ("float", None),  # None: chi * dt_s
+    "horizon_s": ("float", None),  # None: planning.horizon_s (or chi * dt_s)
+    "ris_vx_mps": ("float", None),  # current speeds; None: the layer speeds
+    "ac_vx_mps": ("float", None),
+    "ris_goal_x_m": ("float", None),  # continuity tie-break point; None: layer speed
+    "ac_goal_x_m": ("float", None),
     "min_advance_m": ("float", 1e-3),  # eps of C3
     "x_max_m": ("float", None),  # None: no airspace end
     "ris_layer": ("int", 1),
@@ -85,6 +100,9 @@ class P4Model:
         ris_layer: int = 1,
         ac_layer: int = 2,
         nominal_speeds_mps: tuple[float, float] | None = None,
+        ris_vel: Any = None,
+        ac_vel: Any = None,
+        continuation: Any = None,
         name: str = "p4",
     ) -> None:
         self.name = name
@@ -95,12 +113,16 @@ class P4Model:
             if not 0 < n < len(heights):
                 raise InputError(f"no airborne layer {n} (layers 1..{len(heights) - 1})",
                                  field=f"problem.{key}")
-        self.horizon_s = float(scenario.time.chi * scenario.time.dt_s
-                               if horizon_s is None else horizon_s)
+        plan = scenario.planning
+        slot = scenario.time.chi * scenario.time.dt_s
+        if horizon_s is None:
+            horizon_s = slot if plan.horizon_s is None else plan.horizon_s
+        self.horizon_s = float(horizon_s)
         if not self.horizon_s > 0:
             raise InputError(f"must be positive, got {self.horizon_s}", field="problem.horizon_s")
         if not min_advance_m >= 0:
             raise InputError(f"must be >= 0, got {min_advance_m}", field="problem.min_advance_m")
+        self.reach = plan.reach
         self.stationary = scenario.ris.mounting == "stationary"
         ac_now = np.asarray(ac_xy, dtype=float).reshape(2)
         if self.stationary:
@@ -119,17 +141,48 @@ class P4Model:
         self.moving = np.array([not self.stationary, True])
         self.min_advance_m = float(min_advance_m)
         self.x_max_m = None if x_max_m is None else float(x_max_m)
-
-        # C1 with the height fixed at the layer: horizontal reach sqrt(R^2 - dh^2).
-        reach = scenario.dynamics.v_max_mps * self.horizon_s
-        dh = np.array([h_r - ris_now[1], h_a - ac_now[1]])
-        reach_x = np.sqrt(np.maximum(reach**2 - dh**2, 0.0))
-        self.lower = self.x_now.copy()
-        self.upper = np.where(self.moving, self.x_now + reach_x, self.x_now)
-
         v_nom = (np.array([speeds[ris_layer], speeds[ac_layer]], dtype=float)
                  if nominal_speeds_mps is None else np.asarray(nominal_speeds_mps, float))
-        self.nominal = np.where(self.moving, self.x_now + v_nom * self.horizon_s, self.x_now)
+        vel = np.array([[v_nom[0], 0.0], [v_nom[1], 0.0]])
+        for i, given in enumerate((ris_vel, ac_vel)):  # vx, or (vx, vy) [m/s]
+            if given is not None:
+                g = np.asarray(given, dtype=float).ravel()
+                vel[i] = (g[0], g[1] if g.size > 1 else 0.0)
+        if self.stationary:
+            vel[0] = 0.0
+        self.velocity_mps = vel
+        dh = np.array([h_r - ris_now[1], h_a - ac_now[1]])  # height offsets from the layers
+        T, dyn = self.horizon_s, scenario.dynamics
+        # the reachable set of the whole acceleration set: the vertical acceleration
+        # that puts the aircraft on its layer at the due time (constant, from its
+        # vertical speed) is spent first, the rest of the QP's set is horizontal (an
+        # inner bound of the reachable set)
+        a_v = 2.0 * (dh - vel[:, 1] * T) / (T * T)
+        a_full = horizontal_accel_bound(dyn.a_max_mps2, scenario.cpf.qp_accel_set, a_v)
+        dt = scenario.time.dt_s
+        fixed = ~self.moving
+        flo, fhi = reachable_interval(self.x_now, vel[:, 0], T, dt, a_full, dyn.v_max_mps)
+        self.full_lower = np.where(fixed, self.x_now, flo)
+        self.full_upper = np.where(fixed, self.x_now, fhi)
+        if self.reach == "paper":
+            # C1 with the height fixed at the layer: horizontal reach sqrt(R^2 - dh^2).
+            reach = dyn.v_max_mps * T
+            reach_x = np.sqrt(np.maximum(reach**2 - dh**2, 0.0))
+            self.lower = self.x_now.copy()
+            self.upper = np.where(self.moving, self.x_now + reach_x, self.x_now)
+        else:
+            a_plan = a_full if plan.accel_mps2 is None else np.minimum(a_full, plan.accel_mps2)
+            lo, hi = reachable_interval(self.x_now, vel[:, 0], T, dt, a_plan, dyn.v_max_mps)
+            self.lower, self.upper = np.where(fixed, self.x_now, lo), np.where(fixed, self.x_now, hi)
+        # without a previous goal the tie-break point flies at the layer speed (clipped
+        # into the box by x0 below)
+        self.nominal = np.where(self.moving, self.x_now + v_nom * T, self.x_now)
+        self.continuation = np.full(2, np.nan)
+        if continuation is not None:
+            self.continuation = np.asarray(continuation, dtype=float).reshape(2).copy()
+            # the tie-break's point: where the previous goals' references put the pair
+            c = np.asarray(continuation, dtype=float).reshape(2)
+            self.nominal = np.where(self.moving & np.isfinite(c), c, self.nominal)
         self.x0 = np.clip(self.nominal, np.minimum(self.lower + self.moving * min_advance_m,
                                                    self.upper), self.upper)
 
@@ -145,6 +198,7 @@ class P4Model:
         # the column weights u / xi for u = 1..n-1 as a column (the u = 0 column adds an
         # exact 0), xi^2 / n, and the fixed height offsets of the two cosines.
         self._w_col = np.ascontiguousarray((self._u / self.xi)[1:, None])
+        self._w2 = float(np.sum(self._w_col ** 2))  # sum_u (u/xi)^2 (lattice's piece minimiser)
         self._f_scale = self.xi * self.xi / self.n_columns
         self._f_weights = np.full(self.n_columns - 1, self._f_scale)  # sum as one matvec
         self._xb, self._dh_bs = float(self.bs[0]), float(h_r - self.bs[1])
@@ -356,4 +410,7 @@ def build(scenario: Any) -> P4Model:
     ac_xy = (p["ac_x_m"], heights[p["ac_layer"]])
     return P4Model(scenario, ris_xy, ac_xy, p["horizon_s"], min_advance_m=p["min_advance_m"],
                    x_max_m=p["x_max_m"], ris_layer=p["ris_layer"], ac_layer=p["ac_layer"],
+                   ris_vel=p["ris_vx_mps"], ac_vel=p["ac_vx_mps"],
+                   continuation=(np.nan if p["ris_goal_x_m"] is None else p["ris_goal_x_m"],
+                                 np.nan if p["ac_goal_x_m"] is None else p["ac_goal_x_m"]),
                    name=scenario.name)

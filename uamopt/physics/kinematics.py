@@ -45,6 +45,9 @@ __all__ = [
     "layer_switch_plan",
     "layer_switch_schedule",
     "schedule_accel",
+    "horizontal_accel_bound",
+    "reachable_interval",
+    "Reference",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -303,3 +306,116 @@ def layer_switch_schedule(
     ks = np.arange(int(plan.n_steps))
     ax, ay, _ = schedule_accel(plan, ks)
     return np.asarray(ax, dtype=float), np.asarray(ay, dtype=float)
+
+
+
+# --------------------------------------------------------------- reachable set (P4)
+def horizontal_accel_bound(a_max: float, accel_set: str = "octagon",
+                           a_vertical: ArrayLike = 0.0) -> FloatArray:
+    """Largest horizontal acceleration [m/s^2] the policies' common acceleration set
+    allows while ``|a_y| = a_vertical`` is spent vertically.
+
+    ``accel_set`` is the CPF QP's inner polyhedron of ``||a|| <= a_max``: ``"box"``
+    (``|a_x|, |a_y| <= a_max/sqrt2``), ``"octagon"`` (``|a_x|, |a_y| <= c8``,
+    ``|a_x +- a_y| <= sqrt2 c8``, ``c8 = a_max cos(pi/8)``) or ``"disc"``
+    (``a_x^2 + a_y^2 <= a_max^2``). The QP's set lies inside the gradient policy's disc,
+    so a goal reachable with it is reachable by both policies. 0 where ``a_vertical``
+    alone leaves the set.
+    """
+    a_max = _positive_scalar("a_max", a_max)
+    av = np.abs(np.asarray(a_vertical, dtype=float))
+    if accel_set == "box":
+        c = a_max / np.sqrt(2.0)
+        out = np.where(av <= c, c, 0.0)
+    elif accel_set == "octagon":
+        c8 = a_max * np.cos(np.pi / 8.0)
+        out = np.where(av <= c8, np.minimum(c8, np.sqrt(2.0) * c8 - av), 0.0)
+    elif accel_set == "disc":
+        out = np.sqrt(np.maximum(a_max * a_max - av * av, 0.0))
+    else:
+        raise ValueError(f"accel_set must be box, octagon or disc, got {accel_set!r}")
+    return np.asarray(out, dtype=float)
+
+
+def _extreme_displacement(v0: FloatArray, a: FloatArray, v_cap: FloatArray, n: int,
+                          dt: float) -> FloatArray:
+    """Largest displacement in ``n`` ZOH steps of ``dt`` from speed ``v0`` with
+    ``a_k <= a`` and the speed after every step ``<= v_cap`` (``v0 <= v_cap``).
+
+    ``x_n - x_0 = n dt v0 + dt^2 sum_k (n - k - 1/2) a_k``: the weights fall with ``k``,
+    so the greedy sequence (full ``a`` while the cap allows, one partial step onto the
+    cap, then coast at the cap) is optimal by an exchange argument. Closed form."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        full = np.where(a > 0.0, np.floor((v_cap - v0) / (a * dt) + 1e-12), n)
+    n1 = np.clip(full, 0, n).astype(float)  # full steps at a
+    t1 = n1 * dt
+    d = v0 * t1 + 0.5 * a * t1 * t1
+    v1 = v0 + a * t1
+    rest = n - n1  # steps after the full ones: one partial step onto the cap, then coast
+    ap = np.where(rest > 0, np.minimum(a, (v_cap - v1) / dt), 0.0)
+    d = d + np.where(rest > 0, v1 * dt + 0.5 * ap * dt * dt, 0.0)
+    d = d + np.maximum(rest - 1, 0) * dt * np.where(rest > 0, v1 + ap * dt, v1)
+    return d
+
+
+def reachable_interval(x: ArrayLike, v: ArrayLike, horizon_s: float, dt: float,
+                       a_h: ArrayLike, v_max: float, v_min: float = 0.0
+                       ) -> tuple[FloatArray, FloatArray]:
+    """Exact reachable horizontal positions ``[lo, hi]`` [m] after ``horizon_s``.
+
+    The discrete double integrator of the simulator (ZOH steps of ``dt``,
+    ``n = round(horizon_s / dt)`` of them) from position ``x`` [m] and horizontal speed
+    ``v`` [m/s] (clipped into ``[v_min, v_max]``, as the policies do), with
+    ``|a_x| <= a_h`` [m/s^2] and ``v_min <= v_x <= v_max`` after every step. The set is
+    an interval (the image of a convex set under a linear map); its ends are the
+    greedy bang-bang sequences (:func:`_extreme_displacement`), so for ``v`` well inside
+    the speed bounds ``hi - lo = 2 (x + v T)`` +- ``a_h T^2 / 2``. Vectorised.
+    """
+    dt = _positive_scalar("dt", dt)
+    n = max(int(round(float(horizon_s) / dt)), 1)
+    x = np.asarray(x, dtype=float)
+    v = np.clip(np.asarray(v, dtype=float), v_min, v_max)
+    a = np.maximum(np.asarray(a_h, dtype=float), 0.0)
+    hi = x + _extreme_displacement(v, a, np.full_like(v, v_max), n, dt)
+    # the lowest end is the mirror problem: speed -v capped at -v_min
+    lo = x - _extreme_displacement(-v, a, np.full_like(v, -v_min), n, dt)
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A goal as a reference in time, per aircraft (fields broadcast, NaN = none).
+
+    From the state ``(x0, v0)`` at the planning time ``t0`` [s] the reference flies the
+    constant acceleration ``a = 2 (goal - x0 - v0 T) / T^2`` that reaches ``goal`` [m]
+    at the due time ``t_due = t0 + T``; after the due time it flies at ``v_after``
+    [m/s] (the layer speed). Horizontal only; the reference height is the layer's.
+    """
+
+    t0: FloatArray
+    x0: FloatArray
+    v0: FloatArray
+    goal: FloatArray
+    t_due: FloatArray
+    v_after: FloatArray
+
+    @property
+    def accel(self) -> FloatArray:
+        T = np.asarray(self.t_due, dtype=float) - np.asarray(self.t0, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return 2.0 * (np.asarray(self.goal) - self.x0 - np.asarray(self.v0) * T) / (T * T)
+
+    def at(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(position [m], velocity [m/s], acceleration [m/s^2]) of the reference at
+        time(s) ``t`` [s] (broadcast against the fields; NaN where there is none)."""
+        t = np.asarray(t, dtype=float)
+        a = self.accel
+        tau = np.minimum(t, self.t_due) - self.t0
+        before = t <= self.t_due
+        x_b = self.x0 + self.v0 * tau + 0.5 * a * tau * tau
+        v_b = self.v0 + a * tau
+        x_a = self.goal + self.v_after * (t - self.t_due)
+        x = np.where(before, x_b, x_a)
+        v = np.where(before, v_b, self.v_after)
+        acc = np.where(before, a, 0.0)
+        return x, v, acc

@@ -5,7 +5,10 @@ Files (each written atomically: temporary file in the same directory, then ``os.
 * ``trajectories.csv``: one row per sample and active aircraft (state, fields, force, rate);
 * ``events.jsonl``: one JSON object per event (conflicts, switching, exits, planner failures);
 * ``slots.jsonl``: one record per large time slot (planner status, objective, solve time);
-* ``metrics.json``: :func:`uamopt.sim.metrics.summary` plus the run's settings (results only);
+* ``metrics.json``: :func:`uamopt.sim.metrics.summary` (comfort, goal tracking, mean
+  rate) plus the run's settings (results only), and ``rate_gain``: the mean rate
+  against the same flight (same scenario, policy, switching, seed) with
+  ``--planner none``, flown here too;
 * ``timings.json``: its wall-clock numbers (:func:`uamopt.io.split_timings`);
 * ``trajectories.png`` (Fig. 10), ``velocity.png`` (Fig. 11 a, b), ``fields.png``
   (Fig. 12 a-f), ``data_rate.png`` (Fig. 9-like); ``animation.gif`` with ``animate``.
@@ -170,7 +173,15 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     files.append(atomic_write_text(out / "slots.jsonl", "".join(
         json.dumps(s, default=_json_default) + "\n" for s in log.slots)))
 
-    m = metrics_mod.summary(log)
+    m = metrics_mod.summary(log, a_max=scenario.dynamics.a_max_mps2)
+    if planner != "none":
+        base = Simulator(scenario, policy=policy, planner="none", switching=switching,
+                         seed=seed).run()
+        r0 = metrics_mod.mean_rate(base)
+    else:
+        r0 = m["rate_mean_bps"]
+    m["rate_gain"] = dict(rate_mean_bps=m["rate_mean_bps"], rate_mean_no_planner_bps=r0,
+                          relative=metrics_mod.rate_gain(m["rate_mean_bps"], r0))
     sim_s = n_steps * log.dt_s
     m["run"] = dict(scenario=scenario.name, policy=policy, planner=planner,
                     switching=bool(switching and scenario.layer_switching.enabled), seed=seed,

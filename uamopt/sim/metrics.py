@@ -30,6 +30,19 @@ Definitions (docs/simulator.md, "Metrics")
   smallest ratio gap / d_safe).
 * **Layer switches**: completed switches (``complete`` events); also started ones.
 * **Time to restore separation**: the conflict episodes' durations (mean, median, max).
+* **Comfort** (:func:`comfort`), separately for in-layer flight from ``t >= 2 s`` (the
+  start-up transient excluded) and for switching manoeuvres: over the aircraft-samples
+  of the class (the last sample, never integrated, excluded), RMS and 95th percentile
+  of ``||a||`` [m/s^2], RMS jerk ``||a_{k+1} - a_k|| / dt`` [m/s^3] over consecutive
+  samples of one aircraft both in the class, the share of samples with
+  ``||a|| >= 0.9 a_max``, and ``sum ||a|| dt`` [m/s] (total, and per aircraft).
+* **Goal tracking** (:func:`goal_tracking`): every goal the planner set (slot records'
+  ``goals``), whose due time falls within the flight with the aircraft still flying in
+  its layer: ``x(t_due) - x_goal`` [m] (p95, max of the absolute value); and the goals
+  outside the reachable set (``out_of_reach``).
+* **Rate** (:func:`mean_rate`): the mean data rate of the served aircraft [bit/s] over
+  all their samples; the rate gain of a planner is this mean over the same flight with
+  ``--planner none`` (:func:`rate_gain`).
 """
 
 from __future__ import annotations
@@ -52,7 +65,15 @@ __all__ = [
     "min_separation",
     "summary",
     "DEFAULT_T_DUR",
+    "comfort",
+    "goal_tracking",
+    "mean_rate",
+    "rate_gain",
+    "COMFORT_AFTER_S",
 ]
+
+#: in-layer comfort metrics start here [s] (the start-up transient of the fields)
+COMFORT_AFTER_S = 2.0
 
 #: t_dur grid [s] of the IPR curve written to metrics.json (paper Fig. 13 axis).
 DEFAULT_T_DUR: tuple[float, ...] = tuple(round(0.1 * k, 1) for k in range(0, 31))
@@ -160,7 +181,73 @@ def min_separation(x, layer, in_layer, d_safe) -> tuple[float, float]:
     return g_min, r_min
 
 
-def summary(log, *, t_durs=DEFAULT_T_DUR, look_ahead_s: float = 3.0) -> dict[str, Any]:
+def _comfort_class(accel: FloatA, mask: NDArray[np.bool_], dt: float,
+                   a_max: float) -> dict[str, Any]:
+    norm = np.linalg.norm(accel, axis=-1)
+    a = norm[mask]
+    pair = mask[:-1] & mask[1:]  # consecutive samples of one aircraft, both in the class
+    jerk = np.linalg.norm(accel[1:] - accel[:-1], axis=-1)[pair] / dt
+    n_ac = int(np.count_nonzero(mask.any(axis=0)))
+    if a.size == 0:
+        return dict(n_samples=0, rms_accel_mps2=None, p95_accel_mps2=None, rms_jerk_mps3=None,
+                    share_near_max=None, accel_integral_mps=0.0, accel_integral_per_aircraft_mps=None)
+    return dict(
+        n_samples=int(a.size),
+        rms_accel_mps2=float(np.sqrt(np.mean(a * a))),
+        p95_accel_mps2=float(np.percentile(a, 95)),
+        rms_jerk_mps3=float(np.sqrt(np.mean(jerk * jerk))) if jerk.size else None,
+        share_near_max=float(np.mean(a >= 0.9 * a_max)),
+        accel_integral_mps=float(a.sum() * dt),
+        accel_integral_per_aircraft_mps=float(a.sum() * dt / max(n_ac, 1)),
+    )
+
+
+def comfort(log, a_max: float, *, after_s: float = COMFORT_AFTER_S) -> dict[str, Any]:
+    """Comfort metrics (module docstring) of in-layer flight from ``after_s`` and of the
+    switching manoeuvres, from the logged applied accelerations."""
+    acc = log.accel[:-1]
+    act = log.active[:-1]
+    sw = log.sw_state[:-1] == SWITCHING
+    late = (log.t_s[:-1] >= after_s - 1e-9)[:, None]
+    return dict(after_s=after_s,
+                in_layer=_comfort_class(acc, act & ~sw & late, log.dt_s, a_max),
+                switching=_comfort_class(acc, act & sw, log.dt_s, a_max))
+
+
+def goal_tracking(log) -> dict[str, Any]:
+    """Position error at the due time of every planned goal that fell due in flight."""
+    err = []
+    n_planned = 0
+    for rec in log.slots:
+        for a, x_goal, t_due in rec.get("goals", []):
+            n_planned += 1
+            k = int(round(t_due / log.dt_s))
+            if k >= log.n_samples or not log.active[k, a] or log.sw_state[k, a] == SWITCHING:
+                continue
+            err.append(log.pos[k, a, 0] - x_goal)
+    e = np.abs(np.asarray(err, dtype=float))
+    return dict(n_goals=n_planned, n_due_in_flight=int(e.size),
+                out_of_reach=int(sum(r.get("out_of_reach", 0) for r in log.slots)),
+                p95_error_m=float(np.percentile(e, 95)) if e.size else None,
+                max_error_m=float(e.max()) if e.size else None,
+                mean_error_m=float(e.mean()) if e.size else None)
+
+
+def mean_rate(log) -> float | None:
+    """Mean data rate [bit/s] over every sample of a served aircraft (None: nobody)."""
+    r = log.rate_bps[np.isfinite(log.rate_bps)]
+    return float(r.mean()) if r.size else None
+
+
+def rate_gain(with_planner: float | None, without: float | None) -> float | None:
+    """Relative gain ``with / without - 1`` of two mean rates (None if one is missing)."""
+    if with_planner is None or not without:
+        return None
+    return float(with_planner / without - 1.0)
+
+
+def summary(log, *, t_durs=DEFAULT_T_DUR, look_ahead_s: float = 3.0,
+            a_max: float | None = None) -> dict[str, Any]:
     """All metrics of a :class:`~uamopt.sim.logs.SimLog` (recomputed from the trace)."""
     x, vx = log.pos[..., 0], log.vel[..., 0]
     in_layer = log.active & (log.sw_state != SWITCHING)
@@ -192,4 +279,7 @@ def summary(log, *, t_durs=DEFAULT_T_DUR, look_ahead_s: float = 3.0) -> dict[str
         planner_failures=sum(1 for e in log.events if e["type"] == "planner_failure"),
         max_speed_mps=float(np.nanmax(np.linalg.norm(log.vel, axis=-1))),
         max_accel_mps2=float(np.nanmax(np.linalg.norm(log.accel, axis=-1))),
+        rate_mean_bps=mean_rate(log),
+        goal_tracking=goal_tracking(log),
+        **({} if a_max is None else {"comfort": comfort(log, a_max)}),
     )

@@ -85,7 +85,8 @@ class Simulator:
             self.policy_name = "qp"
         else:
             check_policy(policy)
-        self.planner = Planner(scenario, planner, planner_settings)
+        self.planner = Planner(scenario, planner, planner_settings, seed=seed)
+        self.reference_goals = scenario.planning.goal == "reference"
         self.switcher = LayerSwitcher(scenario, enabled=switching)
         self.dt = scenario.time.dt_s
         self.n_steps = scenario.time.n_steps
@@ -134,6 +135,15 @@ class Simulator:
         self._open = codes
         return fc, rc
 
+    def goal_now(self, st: SimState, t: float):
+        """(goal [N, 2], reference or None) for the goal field at time ``t``: the fixed
+        goal, or, for goals as references in time, where the reference is now
+        ``(r, r', r'')`` (docs/planning.md)."""
+        if not self.reference_goals:
+            return st.goal, None
+        x, v, acc = st.reference().at(t)
+        return np.column_stack([x, st.goal[:, 1]]), (x, v, acc)
+
     # ------------------------------------------------------------------- run
     def run(self, progress: Callable[[int, int], None] | None = None) -> SimLog:
         """Fly ``scenario.time.n_steps`` steps; returns the :class:`SimLog`."""
@@ -153,7 +163,9 @@ class Simulator:
             fc, rc = self._conflicts(st, ds, t)
             if not last:
                 log.events.extend(self.switcher.update(st, fc, rc, self.rng, t))
-            fields = evaluate_fields(st.pos, st.vel, st.layer, st.in_layer, st.goal, sc, ds)
+            goal, ref = self.goal_now(st, t)
+            fields = evaluate_fields(st.pos, st.vel, st.layer, st.in_layer, goal, sc, ds,
+                                     reference=ref)
             a_pol = np.asarray(self.policy(st, fields), dtype=float)
             bad = st.in_layer & ~np.all(np.isfinite(a_pol), axis=1)
             if np.any(bad):
@@ -166,6 +178,7 @@ class Simulator:
             sw = st.sw_state == SWITCHING
             a = np.where(sw[:, None], self.switcher.accelerations(st), a)
             a[~st.active] = 0.0
+            st.accel_prev = a.copy()
             log.record(k, st, fields, fields.accel, a, self.planner.rates(st), ds)
             if progress is not None:
                 progress(k, self.n_steps)

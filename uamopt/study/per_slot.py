@@ -124,14 +124,23 @@ class P4Instance:
     ris_layer: int
     ac_layer: int
     min_advance_m: float = 1e-3
+    ris_vx_mps: float | None = None  # current speeds (None: the layer speeds)
+    ac_vx_mps: float | None = None
+    ris_goal_x_m: float | None = None  # the continuity tie-break point (None: none)
+    ac_goal_x_m: float | None = None
 
     def model(self, scenario: Any) -> Any:
         """A fresh :class:`P4Model` of this instance (the planner's constructor call)."""
         from uamopt.formulations.p4 import P4Model
 
+        cont = None
+        if self.ris_goal_x_m is not None or self.ac_goal_x_m is not None:
+            cont = tuple(math.nan if v is None else v
+                         for v in (self.ris_goal_x_m, self.ac_goal_x_m))
         return P4Model(scenario, self.ris_xy, self.ac_xy, self.horizon_s,
                        min_advance_m=self.min_advance_m, x_max_m=self.x_max_m,
                        ris_layer=self.ris_layer, ac_layer=self.ac_layer,
+                       ris_vel=self.ris_vx_mps, ac_vel=self.ac_vx_mps, continuation=cont,
                        name=f"slot{self.slot}-pair{self.carrier}-{self.served}")
 
     def on_layers(self, scenario: Any) -> bool:
@@ -150,6 +159,12 @@ class P4Instance:
             p["ris_x_m"] = float(self.ris_xy[0])
         if self.x_max_m is not None:
             p["x_max_m"] = float(self.x_max_m)
+        for key in ("ris_vx_mps", "ac_vx_mps", "ris_goal_x_m", "ac_goal_x_m"):
+            if getattr(self, key) is not None:
+                p[key] = float(getattr(self, key))
+        if scenario.ris.mounting == "stationary":
+            p.pop("ris_vx_mps", None)
+            p.pop("ris_goal_x_m", None)
         return p
 
 
@@ -306,33 +321,40 @@ class _Recorder:
         pl = self.sim.planner
         from uamopt.control.planner import STATIONARY
 
-        served = np.flatnonzero((st.server != -1) & st.in_layer)
         x_max = self.sc.airspace.x_max_m
-        by_pos = {(float(m.x_now[0]), float(m.x_now[1])): m for m in self._solved}
-        for k in served:
+        # the instances are the models the planner solved (pairs whose goals stand are
+        # not re-planned), with their velocities and continuity points
+        for m in list(self._solved):
+            k = int(np.flatnonzero(st.pos[:, 0] == m.x_now[1])[0])
             i = int(st.server[k])
             ris = (tuple(map(float, self.sc.ris.stationary_position_m)) if i == STATIONARY
                    else (float(st.pos[i, 0]), float(st.pos[i, 1])))
+            cont = [float(c) if np.isfinite(c) else None for c in m.continuation]
             inst = P4Instance(slot=st.step // self.chi, step=int(st.step), t_s=float(t_s),
-                              carrier=i, served=int(k), ris_xy=ris,
+                              carrier=i, served=k, ris_xy=ris,
                               ac_xy=(float(st.pos[k, 0]), float(st.pos[k, 1])),
                               horizon_s=float(pl.horizon_s), x_max_m=x_max,
-                              ris_layer=int(pl.low), ac_layer=int(pl.high))
+                              ris_layer=int(pl.low), ac_layer=int(pl.high),
+                              ris_vx_mps=None if i == STATIONARY else float(st.vel[i, 0]),
+                              ac_vx_mps=float(st.vel[k, 0]),
+                              ris_goal_x_m=None if i == STATIONARY else cont[0],
+                              ac_goal_x_m=cont[1])
             self.instances.append(inst)
-            self._solve_p4(inst, by_pos)
+            self._solve_p4(inst, {(float(m.x_now[0]), float(m.x_now[1])): m})
         return out
 
     def _solve_p4(self, inst: P4Instance, planner_models: dict) -> None:
         from uamopt.result import finalize
 
-        deadline = inst.horizon_s
+        deadline = self.chi * self.dt  # a plan is due every slot
         for label, backend, settings in self.p4_backends:
             model = inst.model(self.sc)  # fresh per backend: no cache is shared
             ref = planner_models.get((float(model.x_now[0]), float(model.x_now[1])))
             if ref is not None and not (np.array_equal(ref.lower, model.lower)
                                         and np.array_equal(ref.upper, model.upper)
                                         and ref.x_max_m == model.x_max_m
-                                        and ref.horizon_s == model.horizon_s):
+                                        and ref.horizon_s == model.horizon_s
+                                        and np.array_equal(ref.nominal, model.nominal)):
                 raise RuntimeError("per-slot P4 instance differs from the planner's model "
                                    "(uamopt/control/planner.py changed its P4 call?)")
             t0 = time.perf_counter()
