@@ -310,6 +310,7 @@ def test_every_field_of_every_study_file(tmp_path: Path) -> None:
         paths = [(p, k) for p, k in leaves]
         paths += [(("grid", key, 0), {"type": "number"}) for key in raw.get("grid", {})]
         paths += [(("settings", b, s), k) for b in raw.get("backends", [])
+                  if b != "none"  # kind simulate: the flight without a planner
                   for s, k in _setting_kinds(b, {}).items()][:12]
         for path, kind in paths:
             for label, value, always in BAD_VALUES:

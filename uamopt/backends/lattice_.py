@@ -142,6 +142,49 @@ def closest_on_levels(model: Any, targets: np.ndarray, lo: np.ndarray, hi: np.nd
     return np.column_stack([r, a])
 
 
+def _closest_on_level_1(model: Any, t: float, lo: np.ndarray, hi: np.ndarray,
+                        point: np.ndarray, steps: int, tol_m: float) -> tuple[float, float]:
+    """:func:`closest_on_levels` for a single target in float arithmetic (the same
+    operations; a NumPy call on one element costs ~50 times a float operation)."""
+    lr, la, hr, ha = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    h1, h2, sc, xb = model._dh_bs, model._dh_ra, model.j_scale, model._xb
+    px, pa = float(point[0]), float(point[1])
+
+    def jg(r: float, a: float) -> tuple[float, float, float]:
+        d1, d2 = r - xb, a - r
+        q1, q2 = math.hypot(d1, h1), math.hypot(d2, h2)
+        ja = -(h2 * h2) * sc / (q2 * q2 * q2)
+        return (d1 / q1 - d2 / q2) * sc, (h1 * h1) * sc / (q1 * q1 * q1) - ja, ja
+
+    r, a = min(max(px, lr), hr), min(max(pa, la), ha)
+    for it in range(steps):
+        j, jr, ja = jg(r, a)
+        g2 = jr * jr + ja * ja
+        e = (t - j) / g2
+        qr, qa = r + e * jr, a + e * ja
+        nrm = math.sqrt(g2)
+        dr, da = -ja / nrm, jr / nrm
+        lam = dr * (px - qr) + da * (pa - qa)
+        l_lo = max((lr - qr) / dr, (la - qa) / da)
+        l_hi = max(min((hr - qr) / dr, (ha - qa) / da), l_lo)
+        lam = min(max(lam, l_lo), l_hi)
+        r_new = min(max(qr + lam * dr, lr), hr)
+        a_new = min(max(qa + lam * da, la), ha)
+        moved = abs(r_new - r) + abs(a_new - a)
+        r, a = r_new, a_new
+        if it >= 1 and moved <= tol_m:
+            break
+    xa = float(model.xa_on_level(np.array([r]), t)[0])
+    if not math.isfinite(xa):
+        xa = a
+    a = min(max(xa, la), ha)
+    if a != xa:  # on an x_a edge: x_r from J(x_r, edge) = t
+        for _ in range(3):
+            j, jr, _ja = jg(r, a)
+            r = min(max(r + (t - j) / jr, lr), hr)
+    return r, a
+
+
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     """Exact P4 (needs a :class:`~uamopt.formulations.p4.P4Model`)."""
     s = {**DEFAULTS, **(settings or {})}
@@ -174,7 +217,10 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     X = np.empty((targets.size, 2))
     X[top] = (hi[0], lo[1])
     X[bottom] = (lo[0], hi[1])
-    if inner.any():
+    if inner.sum() == 1:
+        X[inner] = _closest_on_level_1(model, float(targets[inner][0]), lo, hi, c,
+                                       int(s["max_steps"]), float(s["tol_m"]))
+    elif inner.any():
         X[inner] = closest_on_levels(model, targets[inner], lo, hi, c, int(s["max_steps"]),
                                      float(s["tol_m"]))
     extras: dict[str, Any] = {"certificate": cert, "J_range": (j_min, j_max),

@@ -161,7 +161,11 @@ class P4Model:
         a_full = horizontal_accel_bound(dyn.a_max_mps2, scenario.cpf.qp_accel_set, a_v)
         dt = scenario.time.dt_s
         fixed = ~self.moving
-        flo, fhi = reachable_interval(self.x_now, vel[:, 0], T, dt, a_full, dyn.v_max_mps)
+        a_plan = a_full if plan.accel_mps2 is None else np.minimum(a_full, plan.accel_mps2)
+        # the whole set's and the planning budget's reachable sets in one evaluation
+        lo4, hi4 = reachable_interval(np.tile(self.x_now, 2), np.tile(vel[:, 0], 2), T, dt,
+                                      np.concatenate([a_full, a_plan]), dyn.v_max_mps)
+        flo, fhi = lo4[:2], hi4[:2]
         self.full_lower = np.where(fixed, self.x_now, flo)
         self.full_upper = np.where(fixed, self.x_now, fhi)
         if self.reach == "paper":
@@ -171,8 +175,7 @@ class P4Model:
             self.lower = self.x_now.copy()
             self.upper = np.where(self.moving, self.x_now + reach_x, self.x_now)
         else:
-            a_plan = a_full if plan.accel_mps2 is None else np.minimum(a_full, plan.accel_mps2)
-            lo, hi = reachable_interval(self.x_now, vel[:, 0], T, dt, a_plan, dyn.v_max_mps)
+            lo, hi = lo4[2:], hi4[2:]
             self.lower, self.upper = np.where(fixed, self.x_now, lo), np.where(fixed, self.x_now, hi)
         # without a previous goal the tie-break point flies at the layer speed (clipped
         # into the box by x0 below)

@@ -345,17 +345,15 @@ def _extreme_displacement(v0: FloatArray, a: FloatArray, v_cap: FloatArray, n: i
     ``x_n - x_0 = n dt v0 + dt^2 sum_k (n - k - 1/2) a_k``: the weights fall with ``k``,
     so the greedy sequence (full ``a`` while the cap allows, one partial step onto the
     cap, then coast at the cap) is optimal by an exchange argument. Closed form."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        full = np.where(a > 0.0, np.floor((v_cap - v0) / (a * dt) + 1e-12), n)
-    n1 = np.clip(full, 0, n).astype(float)  # full steps at a
+    room = v_cap - v0  # >= 0
+    # full steps at a (n if a = 0: then nothing ever reaches the cap)
+    n1 = np.minimum(np.floor(room / np.maximum(a * dt, 1e-300) + 1e-12), n)
     t1 = n1 * dt
-    d = v0 * t1 + 0.5 * a * t1 * t1
     v1 = v0 + a * t1
-    rest = n - n1  # steps after the full ones: one partial step onto the cap, then coast
-    ap = np.where(rest > 0, np.minimum(a, (v_cap - v1) / dt), 0.0)
-    d = d + np.where(rest > 0, v1 * dt + 0.5 * ap * dt * dt, 0.0)
-    d = d + np.maximum(rest - 1, 0) * dt * np.where(rest > 0, v1 + ap * dt, v1)
-    return d
+    rest = n - n1  # after the full steps: one partial step onto the cap, then coast
+    ap = np.minimum(a, (v_cap - v1) / dt)
+    tail = v1 * dt + 0.5 * ap * dt * dt + np.maximum(rest - 1.0, 0.0) * dt * (v1 + ap * dt)
+    return v0 * t1 + 0.5 * a * t1 * t1 + np.where(rest > 0, tail, 0.0)
 
 
 def reachable_interval(x: ArrayLike, v: ArrayLike, horizon_s: float, dt: float,
@@ -369,16 +367,22 @@ def reachable_interval(x: ArrayLike, v: ArrayLike, horizon_s: float, dt: float,
     ``|a_x| <= a_h`` [m/s^2] and ``v_min <= v_x <= v_max`` after every step. The set is
     an interval (the image of a convex set under a linear map); its ends are the
     greedy bang-bang sequences (:func:`_extreme_displacement`), so for ``v`` well inside
-    the speed bounds ``hi - lo = 2 (x + v T)`` +- ``a_h T^2 / 2``. Vectorised.
+    the speed bounds ``[lo, hi] = x + v T -+ a_h T^2 / 2``. Vectorised (broadcast).
     """
     dt = _positive_scalar("dt", dt)
     n = max(int(round(float(horizon_s) / dt)), 1)
-    x = np.asarray(x, dtype=float)
-    v = np.clip(np.asarray(v, dtype=float), v_min, v_max)
-    a = np.maximum(np.asarray(a_h, dtype=float), 0.0)
-    hi = x + _extreme_displacement(v, a, np.full_like(v, v_max), n, dt)
-    # the lowest end is the mirror problem: speed -v capped at -v_min
-    lo = x - _extreme_displacement(-v, a, np.full_like(v, -v_min), n, dt)
+    x, v, a = np.broadcast_arrays(np.asarray(x, dtype=float),
+                                  np.minimum(np.maximum(np.asarray(v, dtype=float), v_min),
+                                             v_max),
+                                  np.maximum(np.asarray(a_h, dtype=float), 0.0))
+    # both ends in one evaluation: the lowest end is the mirror problem (speed -v,
+    # capped at -v_min)
+    d = _extreme_displacement(np.concatenate([v.ravel(), -v.ravel()]),
+                              np.concatenate([a.ravel(), a.ravel()]),
+                              np.concatenate([np.full(v.size, float(v_max)),
+                                              np.full(v.size, -float(v_min))]), n, dt)
+    hi = x + d[:v.size].reshape(v.shape)
+    lo = x - d[v.size:].reshape(v.shape)
     return lo, hi
 
 

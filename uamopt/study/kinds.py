@@ -95,7 +95,7 @@ def _channel(sc: Any, case: Case) -> dict[str, Any]:
                         "max_rate_mbps": float(mbps.max())}}
 
 
-def sim_metrics(log: Any) -> dict[str, float]:
+def sim_metrics(log: Any, a_max: float | None = None) -> dict[str, float]:
     """Scalar, deterministic summaries of a SimLog: :func:`uamopt.sim.metrics.summary`
     flattened to dotted names (``ipr.1.5``, ``time_to_restore_s.max``, ...; None -> NaN)
     plus the high-layer data rate [Mbit/s]. No timings: metric columns must be equal
@@ -110,7 +110,7 @@ def sim_metrics(log: Any) -> dict[str, float]:
         "mean_rate_mbps": float(finite.mean() / 1e6) if finite.size else float("nan"),
         "min_rate_mbps": float(finite.min() / 1e6) if finite.size else float("nan"),
     }
-    out.update(_flatten(summary(log)))
+    out.update(_flatten(summary(log, a_max=a_max)))  # a_max: with the comfort metrics
     return out
 
 
@@ -136,7 +136,7 @@ def _simulate(sc: Any, case: Case) -> dict[str, Any]:
     t0 = time.perf_counter()
     log = simulate(sc, **kw)
     return {"status": "ok", "success": True, "solve_time_s": time.perf_counter() - t0,
-            "metrics": sim_metrics(log)}
+            "metrics": sim_metrics(log, sc.dynamics.a_max_mps2)}
 
 
 _RUNNERS: dict[str, Callable[[Any, Case], dict[str, Any]]] = {

@@ -281,7 +281,8 @@ def _check_kind(spec: StudySpec, instances: tuple[Instance, ...], src: str) -> N
         if spec.settings:
             raise InputError("settings are only for kind = 'solve'", file=src, field="settings")
         if spec.backends:  # simulate: each backend is the P4 planner of the large slots
-            _check_backends(spec, ("p4",), src)
+            # ("none": the same flight without a planner, the twin of a rate gain)
+            _check_backends(spec, ("p4",), src, allow_none=spec.kind == "simulate")
         if spec.kind == "channel" and "aircraft.generator.seed" in spec.grid:
             raise InputError("the channel kind sets the generator seed from 'seeds'; "
                              "sweep it there", file=src, field="grid.aircraft.generator.seed")
@@ -307,12 +308,15 @@ def _check_kind(spec: StudySpec, instances: tuple[Instance, ...], src: str) -> N
         check_settings(backends_mod.get(name), table, file=src, prefix=f"settings.{name}")
 
 
-def _check_backends(spec: StudySpec, families: tuple[str, ...], src: str) -> None:
+def _check_backends(spec: StudySpec, families: tuple[str, ...], src: str,
+                    allow_none: bool = False) -> None:
     """Every backend is known and solves every family in ``families``."""
     from uamopt import backends as backends_mod
 
     known = _known_backends()
     for j, name in enumerate(spec.backends):
+        if allow_none and name == "none":
+            continue
         if name not in known:
             raise InputError(f"unknown backend {name!r}; known: {', '.join(known) or '(none)'}",
                              file=src, field=f"backends.{j}")
