@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from uamopt import metrics, scenario
-from uamopt.sim import Simulator
+from uamopt import scenario
+from uamopt.sim import Simulator, metrics
 
 
 def fly(sc, policy: str, planner: str, seed: int) -> tuple[object, float, float]:

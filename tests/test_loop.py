@@ -10,7 +10,7 @@ from itertools import product
 import numpy as np
 import pytest
 
-from uamopt import backends, metrics, scenario
+from uamopt import backends, scenario
 from uamopt.formulations.p4 import P4Model
 from uamopt.physics.kinematics import (
     Reference,
@@ -18,7 +18,7 @@ from uamopt.physics.kinematics import (
     horizontal_accel_bound,
     reachable_interval,
 )
-from uamopt.sim import Simulator
+from uamopt.sim import Simulator, metrics
 
 
 # ------------------------------------------------------------------ reachable set
@@ -171,7 +171,7 @@ def _read_csv(path) -> dict[str, np.ndarray]:
 
 
 def test_comfort_and_rate_gain_recomputed_from_files(tmp_path) -> None:
-    from uamopt.sim_report import write_simulation
+    from uamopt.report.simulate import write_simulation
 
     sc = scenario.from_mapping({"schema": "uamopt.problem/1", "time": {"duration_s": 8.0}})
     m = write_simulation(sc, tmp_path / "with", planner="lattice", progress=False)
