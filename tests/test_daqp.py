@@ -105,3 +105,41 @@ def test_bad_setting_and_family():
         get("daqp").solve(model, {"eps_abs": 1e-3})
     with pytest.raises(InputError):
         get("daqp", "p4")
+
+
+class _WithJerkCost(cpf_qp.CpfQp):
+    """The full-space model plus a cost on the change of acceleration,
+    ``w sum_k ||a_k - a_{k-1}||^2`` (k >= 1), written into ``P`` only: the condensed
+    form must pick it up without being told."""
+
+    W = 5.0
+
+    def _build_block(self) -> None:
+        super()._build_block()
+        n, nv = self.n, len(cpf_qp.VARS)
+        d = np.zeros((n - 1, n * nv))
+        extra = np.zeros((n * nv, n * nv))
+        for j in (cpf_qp.VARS.index("ax"), cpf_qp.VARS.index("ay")):
+            d[:] = 0.0
+            for k in range(1, n):
+                d[k - 1, k * nv + j], d[k - 1, (k - 1) * nv + j] = 1.0, -1.0
+            extra += 2.0 * self.W * d.T @ d
+        import scipy.sparse as sp
+
+        self._Pb = sp.csc_matrix(self._Pb + sp.csc_matrix(extra))
+
+
+def test_a_cost_added_to_the_full_space_model_reaches_the_condensed_qp():
+    scn = scenario.default()
+    rng = np.random.default_rng(2)
+    a, b = _WithJerkCost(scn, 12), _WithJerkCost(scn, 12)
+    batch = cpf_qp.random_traffic(rng, scn, 12, gap_m=(60.0, 250.0))
+    a.update(batch)
+    b.update(batch)
+    ra = get("daqp").solve(a, {})
+    _agree(a, ra, get("osqp").solve(b, HIGH))
+    plain = cpf_qp.CpfQp(scn, 12)
+    plain.update(batch)
+    rp = get("daqp").solve(plain, {})
+    # the cost changed the answer (it is not ignored)
+    assert np.abs(a.first_accelerations(ra.x) - plain.first_accelerations(rp.x)).max() > 1e-3
