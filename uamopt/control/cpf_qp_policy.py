@@ -104,7 +104,10 @@ class CpfQpPolicy:
 
     def __call__(self, st, fields: FieldEval | None = None) -> FloatA:
         """First-step accelerations ``[N, 2]`` [m/s^2] of the aircraft flying in a layer."""
-        self.model.update(self._batch(st))
+        from uamopt.blas import blas_threads
+
+        with blas_threads(1):  # its one BLAS call is a 13 N-long dot product (uamopt.blas)
+            self.model.update(self._batch(st))
         try:
             res = self.backend.solve(self.model, self.settings)
             # The toolkit's finalize() demotes a point whose violation exceeds 1e-6 to
