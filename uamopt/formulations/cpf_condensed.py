@@ -113,6 +113,10 @@ class CondensedCpf:
         P, A = model.block_matrices()
         self.P = np.asarray(P.todense(), dtype=float)
         self.A = np.asarray(A.todense(), dtype=float)
+        if np.abs(self.P - self.P.T).max() > 1e-12 * max(1.0, np.abs(self.P).max()):
+            # an upper-triangle-only P (OSQP's convention) would condense to the wrong H
+            raise ValueError("condensation: block_matrices() must return the full, "
+                             "symmetric P_b")
         self.nb, self.mb = self.P.shape[0], self.A.shape[0]
         self.inputs = np.asarray(model.block_inputs(), dtype=np.int64)
         self.patterns: dict[bytes, Pattern] = {}
