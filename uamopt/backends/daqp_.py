@@ -46,7 +46,7 @@ DEFAULTS: dict[str, Any] = {
     "dual_tol": 1e-9,  # multiplier sign tolerance, relative to max(1, |f|)
     "iter_limit": 2000,  # DAQP iterations per aircraft
     "warm_start": True,  # reuse each aircraft's working set from the previous solve
-    "max_kkt_cache": 4096,  # KKT inverses kept per pattern
+    "max_kkt_cache": 512,  # KKT inverses kept per pattern (each <= 80 x 80 floats)
     "seed_min": 8,
     "blas_threads": 1,  # OpenBLAS threads during the solve (0: unchanged; uamopt.blas)  # try a fresh working set on the other failures if this many are left
 }
