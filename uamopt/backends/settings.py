@@ -16,7 +16,7 @@ import functools
 import sys
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, Field, StrictBool, StrictStr
+from pydantic import Field, StrictBool, StrictStr
 
 from uamopt.errors import InputError
 from uamopt.scenario import Int, NonNegFloat, NonNegInt, PosFloat, PosInt, Real, Seed, check, shown
@@ -26,13 +26,6 @@ MaxIter = Annotated[NonNegInt, Field(le=MAX_ITER)]
 PosIter = Annotated[PosInt, Field(le=MAX_ITER)]
 Tol = Annotated[NonNegFloat, Field(lt=1)]
 Relax = Annotated[Real, Field(gt=0, lt=2)]  # ADMM over-relaxation alpha in (0, 2)
-
-
-
-def _false_only(v: bool) -> bool:
-    if v:
-        raise ValueError("polishing is not implemented in batch-admm; only false")
-    return v
 
 
 RULES: dict[str, dict[str, Any]] = {
@@ -73,12 +66,11 @@ RULES: dict[str, dict[str, Any]] = {
         "linsys_solver": Literal["qdldl"],
         "adaptive_rho": StrictBool, "scaled_termination": StrictBool, "check_dualgap": StrictBool,
     },
-    "batch-admm": {
-        "rho": PosFloat, "sigma": PosFloat, "alpha": Relax, "eps_abs": NonNegFloat,
-        "eps_rel": NonNegFloat, "max_iter": PosIter, "check_every": PosIter,
-        "adaptive_rho_tolerance": Annotated[Real, Field(ge=1)], "adaptive_rho_interval": PosIter,
-        "scaling": Annotated[NonNegInt, Field(le=1000)], "eps_prim_inf": NonNegFloat,
-        "polishing": Annotated[StrictBool, AfterValidator(_false_only)],
+    "daqp": {
+        "primal_tol": Annotated[PosFloat, Field(lt=1)], "dual_tol": Annotated[PosFloat, Field(lt=1)],
+        "iter_limit": PosIter, "warm_start": StrictBool,
+        "max_kkt_cache": Annotated[PosInt, Field(le=1_000_000)],
+        "seed_min": Annotated[PosInt, Field(le=1_000_000)],
         "blas_threads": Annotated[NonNegInt, Field(le=1024)],
     },
 }
