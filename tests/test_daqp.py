@@ -143,3 +143,24 @@ def test_a_cost_added_to_the_full_space_model_reaches_the_condensed_qp():
     rp = get("daqp").solve(plain, {})
     # the cost changed the answer (it is not ignored)
     assert np.abs(a.first_accelerations(ra.x) - plain.first_accelerations(rp.x)).max() > 1e-3
+
+
+def test_time_references_and_previous_acceleration_reach_the_condensed_qp():
+    """Goal references in time, per-step speed targets and the previous acceleration
+    (the comfort cost's a_{-1}) enter through q, l, u only: daqp still agrees with OSQP."""
+    import dataclasses
+
+    scn = scenario.default()
+    assert scn.cpf.qp_w_daccel > 0  # the comfort cost couples consecutive steps in P
+    rng = np.random.default_rng(8)
+    m, n = 15, scn.cpf.horizon_steps
+    batch = cpf_qp.random_traffic(rng, scn, m, gap_m=(60.0, 250.0))
+    kt = scn.time.dt_s * np.arange(1, n + 1)
+    ref = batch.pos[:, :1] + (batch.vel[:, :1] + rng.uniform(-3, 3, (m, 1))) * kt
+    batch = dataclasses.replace(
+        batch, goal_x_ref=ref, speed_ref=np.full((m, n), 50.0),
+        accel_prev=rng.uniform(-1.0, 1.0, (m, 2)))
+    a, b = cpf_qp.CpfQp(scn, m), cpf_qp.CpfQp(scn, m)
+    a.update(batch)
+    b.update(batch)
+    _agree(a, get("daqp").solve(a, {}), get("osqp").solve(b, HIGH))
