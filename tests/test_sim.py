@@ -166,5 +166,6 @@ def test_write_simulation_files(tmp_path) -> None:
         assert (tmp_path / name).stat().st_size > 0, name
     mj = json.loads((tmp_path / "metrics.json").read_text())
     assert set(mj) >= {"ipr", "min_separation_m", "n_layer_switches"}
-    assert mj["ipr"] == m["ipr"] and all(0.0 <= v <= 1.0 for v in mj["ipr"].values())
+    assert {float(k): v for k, v in mj["ipr"].items()} == m["ipr"]
+    assert all(0.0 <= v <= 1.0 for v in mj["ipr"].values())
     assert not list(tmp_path.glob(".*"))  # no temporary files left behind

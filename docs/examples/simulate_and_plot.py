@@ -23,7 +23,7 @@ summary = write_simulation(sc, out, policy="gradient", planner="lattice", progre
 
 print("conflicts:", summary["n_conflicts"], " layer switches:", summary["n_layer_switches"])
 print("min separation [m]:", round(summary["min_separation_m"], 1))
-print("IPR at t_dur = 0.3 s:", summary["ipr"]["0.3"])
+print("IPR at t_dur = 0.3 s:", summary["ipr"][0.3])
 print("figures:", sorted(p.name for p in out.glob("*.png")))
 
 # %%

@@ -86,7 +86,10 @@ def channel(
     sc = load_scenario(file)
     from uamopt.report.channel import write_channel_report
 
-    written = write_channel_report(sc, out)
+    from uamopt.report.manifest import recording
+
+    with recording(out, "uamopt channel"):
+        written = write_channel_report(sc, out)
     for p in written:
         typer.echo(str(p))
 
@@ -103,7 +106,10 @@ def delay_bounds(
     sc = load_scenario(file)
     from uamopt.report.delay import write_delay_bounds
 
-    summary = write_delay_bounds(sc, out, quick=quick, seed=seed)
+    from uamopt.report.manifest import recording
+
+    with recording(out, "uamopt delay-bounds"):
+        summary = write_delay_bounds(sc, out, quick=quick, seed=seed)
     typer.echo(json.dumps(summary, indent=2, default=str))
 
 
@@ -117,6 +123,7 @@ def simulate(
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the run's random generator."),
     animate: bool = typer.Option(False, "--animate", help="Also write animation.gif."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr."),
+    json_out: bool = typer.Option(False, "--json", help="Print metrics.json instead of a summary."),
 ) -> None:
     """Fly the layered airspace (Alg. 2): trajectories, events, metrics.json, figures."""
     from uamopt.control.planner import check_planner
@@ -125,12 +132,17 @@ def simulate(
     check_planner(planner)
     out = out_dir(out)
     sc = load_scenario(file)
-    from uamopt.report.simulate import write_simulation
+    from uamopt.report.manifest import recording
+    from uamopt.report.simulate import summary_lines, write_simulation
 
-    summary = write_simulation(sc, out, policy=policy, planner=planner,
-                               switching=not no_switching, seed=seed, animate=animate,
-                               progress=progress)
-    typer.echo(json.dumps(summary, indent=2, default=str))
+    with recording(out, "uamopt simulate"):
+        summary = write_simulation(sc, out, policy=policy, planner=planner,
+                                   switching=not no_switching, seed=seed, animate=animate,
+                                   progress=progress)
+    if json_out:
+        typer.echo(json.dumps(summary, indent=2, default=str))
+    else:
+        typer.echo("\n".join(summary_lines(summary, out)))
 
 
 @app.command()
@@ -172,7 +184,11 @@ def slots(
     from uamopt.cli.slots import run_per_slot
 
     out_dir(out)
-    raise typer.Exit(run_per_slot(file, out, split_list(backends), policy, planner, seed, quick))
+    from uamopt.report.manifest import recording
+
+    with recording(out, "uamopt slots"):
+        code = run_per_slot(file, out, split_list(backends), policy, planner, seed, quick)
+    raise typer.Exit(code)
 
 
 @app.command()
@@ -188,7 +204,11 @@ def study(
     from uamopt.cli.study import run_study
 
     out_dir(out)
-    raise typer.Exit(run_study(file, out, workers, scheduler, dask, progress))
+    from uamopt.report.manifest import recording
+
+    with recording(out, "uamopt study", resumable=True):  # earlier cases are kept, not stale
+        code = run_study(file, out, workers, scheduler, dask, progress)
+    raise typer.Exit(code)
 
 
 @app.command()
@@ -202,7 +222,10 @@ def reproduce(
     """Every figure of the paper's Sec. V, report.md and claims.json, measured from our runs."""
     from uamopt.report.reproduce import reproduce as run
 
-    res = run(out_dir(out), quick=quick, seed=seed, workers=workers, progress=progress)
+    from uamopt.report.manifest import recording
+
+    with recording(out, "uamopt reproduce", resumable=True):  # Fig. 13's sweep resumes
+        res = run(out_dir(out), quick=quick, seed=seed, workers=workers, progress=progress)
     held = sum(bool(c["holds"]) for c in res["claims"])
     typer.echo(f"{out}/report.md: {held} of {len(res['claims'])} claims hold "
                f"({res['timing_s'].get('total', float('nan')):.0f} s)")

@@ -29,7 +29,7 @@ from uamopt.params import FIELD_NAMES, field_weights
 from uamopt.report import figures
 from uamopt.sim import metrics as metrics_mod
 
-__all__ = ["write_simulation"]
+__all__ = ["summary_lines", "write_simulation"]
 
 _CSV_COLS = ("t_s", "aircraft", "x_m", "h_m", "vx_mps", "vy_mps", "ax_mps2", "ay_mps2",
              "layer", "sw_state", "target", "server", "d_safe_m", "goal_x_m", "goal_h_m",
@@ -201,3 +201,28 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     atomic_write_text(tpath, json.dumps(timings, indent=2) + "\n")
     atomic_write_text(mpath, json.dumps(results, indent=2) + "\n")
     return m
+
+
+def summary_lines(m: dict[str, Any], out: Path) -> list[str]:
+    """What ``uamopt simulate`` prints: what happened, in a few lines, and where it is."""
+    r = m["run"]
+    sep = m.get("min_separation_m")
+    ratio = m.get("min_separation_ratio")
+    t_end = r["n_steps"] * r["dt_s"]
+    lines = [
+        f"flew {r['scenario']!r} for {t_end:g} s: {r['n_aircraft']} aircraft, policy "
+        f"{r['policy']}, planner {r['planner']}, layer switching "
+        f"{'on' if r['switching'] else 'off'}, seed {r['seed']} ({r['wall_time_s']:.1f} s wall)",
+        f"conflicts {m['n_conflicts']} (longest {m['t_dur_ipr1_s']:.1f} s), layer switches "
+        f"{m['n_layer_switches']} of {m['n_layer_switches_started']} started, min separation "
+        + ("-" if sep is None else f"{sep:.1f} m ({ratio:.2f} x d_safe)"),
+        f"IPR = 1 for t_dur >= {m['t_dur_ipr1_s']:.1f} s; planner failures "
+        f"{m['planner_failures']}",
+    ]
+    files = [Path(f) for f in m.get("files", [])]
+    figs = [f.name for f in files if f.suffix in (".png", ".gif")]
+    tables = [f.name for f in files if f.suffix not in (".png", ".gif")]
+    lines.append(f"wrote {out}/: {', '.join(tables)}; figures {', '.join(figs)}")
+    lines.append(f"columns and units: {out}/README.md (docs/outputs.md); all metrics: "
+                 f"{out}/metrics.json")
+    return lines

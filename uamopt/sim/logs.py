@@ -106,3 +106,42 @@ class SimLog:
 
     def events_of(self, kind: str) -> list[dict[str, Any]]:
         return [e for e in self.events if e["type"] == kind]
+
+    def __repr__(self) -> str:  # the arrays are large: say what is in the log, not all of it
+        t_end = float(self.t_s[-1]) if self.t_s.size else 0.0
+        return (f"SimLog(n_samples={self.n_samples}, n_aircraft={self.n_aircraft}, "
+                f"dt_s={self.dt_s:g}, t_end_s={t_end:g}, events={len(self.events)}, "
+                f"slots={len(self.slots)})")
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """One entry per sample and active aircraft, by column (the names and units of
+        ``trajectories.csv``, docs/outputs.md; the weighted ``F_total`` is the writer's)."""
+        from uamopt.params import FIELD_NAMES
+
+        kk, ii = np.nonzero(self.active)
+        cols: dict[str, np.ndarray] = {
+            "t_s": np.round(self.t_s[kk], 9), "aircraft": ii,
+            "x_m": self.pos[kk, ii, 0], "h_m": self.pos[kk, ii, 1],
+            "vx_mps": self.vel[kk, ii, 0], "vy_mps": self.vel[kk, ii, 1],
+            "ax_mps2": self.accel[kk, ii, 0], "ay_mps2": self.accel[kk, ii, 1],
+            "layer": self.layer[kk, ii], "sw_state": self.sw_state[kk, ii],
+            "target": self.target[kk, ii], "server": self.server[kk, ii],
+            "d_safe_m": self.d_safe[kk, ii],
+            "goal_x_m": self.goal[kk, ii, 0], "goal_h_m": self.goal[kk, ii, 1],
+        }
+        for j, name in enumerate(FIELD_NAMES):
+            cols[f"F_{name}"] = self.fields[kk, ii, j]
+        cols["force_x_mps2"] = self.force[kk, ii, 0]
+        cols["force_y_mps2"] = self.force[kk, ii, 1]
+        cols["rate_bps"] = self.rate_bps[kk, ii]
+        return cols
+
+    def to_pandas(self) -> Any:
+        """The log as a long :class:`pandas.DataFrame`, one row per sample and active
+        aircraft (:meth:`columns`). Needs pandas: ``pip install "uamopt[pandas]"``."""
+        try:
+            import pandas as pd
+        except ImportError:  # optional dependency
+            raise ImportError('SimLog.to_pandas needs pandas: pip install "uamopt[pandas]"') \
+                from None
+        return pd.DataFrame(self.columns())

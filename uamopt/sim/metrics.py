@@ -139,9 +139,10 @@ def ipr(durations_s, t_dur: float) -> float:
     return float((d.size - np.count_nonzero(d > t_dur + 1e-9)) / d.size)
 
 
-def ipr_curve(durations_s, t_durs=DEFAULT_T_DUR) -> dict[str, float]:
-    """``{f"{t:.1f}": IPR(t)}`` over the t_dur grid [s]."""
-    return {f"{t:.1f}": ipr(durations_s, t) for t in t_durs}
+def ipr_curve(durations_s, t_durs=DEFAULT_T_DUR) -> dict[float, float]:
+    """``{t_dur: IPR(t_dur)}`` over the t_dur grid [s]; keys are floats rounded to 1e-9
+    (``curve[0.3]``; JSON writes them as ``"0.3"``)."""
+    return {round(float(t), 9): ipr(durations_s, t) for t in t_durs}
 
 
 def _trace_codes(x, vx, layer, in_layer, d_safe, look_ahead_s=0.0):

@@ -145,8 +145,15 @@ class Simulator:
         return np.column_stack([x, st.goal[:, 1]]), (x, v, acc)
 
     # ------------------------------------------------------------------- run
-    def run(self, progress: Callable[[int, int], None] | None = None) -> SimLog:
-        """Fly ``scenario.time.n_steps`` steps; returns the :class:`SimLog`."""
+    def run(self, progress: Callable[[int, int], None] | bool | None = None) -> SimLog:
+        """Fly ``scenario.time.n_steps`` steps; returns the :class:`SimLog`.
+
+        ``progress``: called as ``progress(k, n_steps)`` after every step; ``None`` or
+        ``False``: nothing (the command line draws its bar through this callback);
+        ``True``: the same as ``False`` here (the library draws nothing itself).
+        """
+        if isinstance(progress, bool):
+            progress = None
         st, log, sc = self.state, self.log, self.sc
         dt, chi = self.dt, sc.time.chi
         a_max, v_max = sc.dynamics.a_max_mps2, sc.dynamics.v_max_mps
@@ -207,6 +214,7 @@ class Simulator:
 
 
 def simulate(scenario, **kw: Any) -> SimLog:
-    """Convenience: ``Simulator(scenario, **kw).run()``."""
+    """Convenience: ``Simulator(scenario, **kw).run(progress)``; ``progress`` as in
+    :meth:`Simulator.run` (a callback, or a bool)."""
     progress = kw.pop("progress", None)
     return Simulator(scenario, **kw).run(progress)

@@ -1,0 +1,67 @@
+"""One call per job: ``uamopt.solve`` and ``uamopt.simulate``, and what they return."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+import uamopt
+from uamopt import backends, formulations, scenario
+from uamopt.errors import InputError
+from uamopt.result import Status, finalize
+
+
+def test_solve_by_name_path_or_scenario_is_the_long_way_round() -> None:
+    sc = scenario.load("p4/airborne-pi3")
+    model = formulations.build(sc)
+    b = backends.get("lattice", sc.family)
+    long_way = finalize(model, b.solve(model, dict(b.defaults)))
+    for instance in ("p4/airborne-pi3", scenario.SHIPPED_PROBLEMS / "p4/airborne-pi3.toml", sc):
+        res = uamopt.solve(instance, solver="lattice")
+        assert res.status is Status.OPTIMAL
+        np.testing.assert_array_equal(res.x, long_way.x)
+        assert res.fun == long_way.fun
+
+
+def test_solve_takes_settings_and_profiles() -> None:
+    a = uamopt.solve("p4/airborne-pi3", solver="pso", seed=1)
+    b = uamopt.solve("p4/airborne-pi3", solver="pso", seed=1)
+    np.testing.assert_array_equal(a.x, b.x)  # the setting reached the backend: same seed
+    assert uamopt.solve("p4/airborne-pi3", solver="pso-high").success
+    assert uamopt.solve("cpf_qp/single-offset").status is Status.OPTIMAL  # family default
+    with pytest.raises(InputError, match="settings.bogus"):
+        uamopt.solve("p4/airborne-pi3", solver="pso", bogus=1)
+
+
+def test_simulate_progress_flag_repr_and_columns() -> None:
+    sc = scenario.from_mapping({"schema": scenario.SCHEMA, "time": {"duration_s": 1.0}})
+    calls: list[tuple[int, int]] = []
+    log = uamopt.simulate(sc, progress=lambda k, n: calls.append((k, n)))
+    assert calls[-1] == (log.n_samples - 1, log.n_samples - 1)
+    for flag in (False, True, None):
+        again = uamopt.simulate(sc, progress=flag)
+        np.testing.assert_array_equal(again.pos, log.pos)
+    text = repr(log)
+    assert text.startswith("SimLog(n_samples=11, n_aircraft=10") and len(text) < 200
+    cols = log.columns()
+    n = int(log.active.sum())
+    assert all(len(v) == n for v in cols.values())
+    assert "rate_bps" in cols and "sw_state" in cols
+
+
+def test_ipr_keys_are_numbers() -> None:
+    from uamopt.sim import metrics
+
+    curve = metrics.ipr_curve([0.25], (0.0, 0.1, 0.3))
+    assert curve == {0.0: 0.0, 0.1: 0.0, 0.3: 1.0}
+
+
+@pytest.mark.skipif(importlib.util.find_spec("pandas") is None, reason="pandas not installed")
+def test_to_pandas() -> None:
+    sc = scenario.from_mapping({"schema": scenario.SCHEMA, "time": {"duration_s": 1.0}})
+    log = uamopt.simulate(sc)
+    df = log.to_pandas()
+    assert len(df) == int(log.active.sum()) and list(df.columns) == list(log.columns())
+    assert df["t_s"].max() == pytest.approx(1.0)
