@@ -22,7 +22,14 @@ import typer
 from typer.exceptions import TyperException
 
 from uamopt import scenario as scenario_mod
-from uamopt.cli.common import EXIT_INPUT, load_scenario, out_dir, split_list
+from uamopt.cli.common import (
+    EXIT_INPUT,
+    configure_logging,
+    load_scenario,
+    out_dir,
+    show_progress,
+    split_list,
+)
 from uamopt.control import POLICIES, check_policy
 from uamopt.errors import InputError
 
@@ -30,6 +37,7 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain click help: choices as <a|b>, metavars PATH / INTEGER
     help="RIS-aided trajectory optimisation in layered Urban Air Mobility.",
 )
 
@@ -45,8 +53,14 @@ def _print_version(value: bool) -> None:
 def _root(
     version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
                                  help="Print the version and exit."),
+    quiet: bool = typer.Option(False, "--quiet", "-q",
+                               help="Only warnings and errors on stderr; no progress."),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True,
+                                help="More on stderr: -v steps of long commands (also "
+                                     "when stderr is not a terminal), -vv debug."),
 ) -> None:
     """RIS-aided trajectory optimisation in layered Urban Air Mobility."""
+    configure_logging(quiet=quiet, verbose=verbose)
 
 
 
@@ -85,7 +99,6 @@ def channel(
     out = out_dir(out)  # before any work
     sc = load_scenario(file)
     from uamopt.report.channel import write_channel_report
-
     from uamopt.report.manifest import recording
 
     with recording(out, "uamopt channel"):
@@ -105,7 +118,6 @@ def delay_bounds(
     out = out_dir(out)
     sc = load_scenario(file)
     from uamopt.report.delay import write_delay_bounds
-
     from uamopt.report.manifest import recording
 
     with recording(out, "uamopt delay-bounds"):
@@ -122,7 +134,7 @@ def simulate(
     no_switching: bool = typer.Option(False, "--no-switching", help="Disable layer switching (Alg. 3)."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the run's random generator."),
     animate: bool = typer.Option(False, "--animate", help="Also write animation.gif."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr (only on a terminal)."),
     json_out: bool = typer.Option(False, "--json", help="Print metrics.json instead of a summary."),
 ) -> None:
     """Fly the layered airspace (Alg. 2): trajectories, events, metrics.json, figures."""
@@ -138,7 +150,7 @@ def simulate(
     with recording(out, "uamopt simulate"):
         summary = write_simulation(sc, out, policy=policy, planner=planner,
                                    switching=not no_switching, seed=seed, animate=animate,
-                                   progress=progress)
+                                   progress=show_progress(progress))
     if json_out:
         typer.echo(json.dumps(summary, indent=2, default=str))
     else:
@@ -198,7 +210,7 @@ def study(
     workers: int | None = typer.Option(None, "--workers", help="Local processes; with --dask, LocalCluster workers."),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786."),
     dask: bool = typer.Option(False, "--dask", help="Run on a Dask LocalCluster (--workers N)."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr (only on a terminal)."),
 ) -> None:
     """Run or resume a sweep: instances x grid x seeds x backends -> DIR/results.csv."""
     from uamopt.cli.study import run_study
@@ -207,7 +219,7 @@ def study(
     from uamopt.report.manifest import recording
 
     with recording(out, "uamopt study", resumable=True):  # earlier cases are kept, not stale
-        code = run_study(file, out, workers, scheduler, dask, progress)
+        code = run_study(file, out, workers, scheduler, dask, show_progress(progress))
     raise typer.Exit(code)
 
 
@@ -217,24 +229,57 @@ def reproduce(
     quick: bool = typer.Option(False, "--quick", help="Fewer seeds, shorter runs (minutes)."),
     seed: int = typer.Option(0, "--seed", min=0, help="Base seed."),
     workers: int | None = typer.Option(None, "--workers", min=1, help="Processes for the Fig. 13 sweep."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bars on stderr."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bars on stderr (only on a terminal)."),
 ) -> None:
     """Every figure of the paper's Sec. V, report.md and claims.json, measured from our runs."""
+    from uamopt.report.manifest import recording
     from uamopt.report.reproduce import reproduce as run
 
-    from uamopt.report.manifest import recording
-
     with recording(out, "uamopt reproduce", resumable=True):  # Fig. 13's sweep resumes
-        res = run(out_dir(out), quick=quick, seed=seed, workers=workers, progress=progress)
+        res = run(out_dir(out), quick=quick, seed=seed, workers=workers,
+                  progress=show_progress(progress))
     held = sum(bool(c["holds"]) for c in res["claims"])
     typer.echo(f"{out}/report.md: {held} of {len(res['claims'])} claims hold "
                f"({res['timing_s'].get('total', float('nan')):.0f} s)")
 
 
+#: metavars by parameter name: what the value is, not its Python type
+_METAVARS = {"out": "DIR", "file": "FILE", "files": "FILE...", "solver": "NAME|PROFILE",
+             "solvers": "A,B,...", "backends": "A,B,...", "scheduler": "ADDR", "seed": "N",
+             "workers": "N", "repeat": "K"}
+
+
+def _choices(name: str) -> tuple[str, ...] | None:
+    if name == "policy":
+        return POLICIES
+    if name == "planner":
+        from uamopt.control.planner import planners
+
+        return tuple(planners())
+    return None
+
+
+def _set_metavars(cmd: Any) -> None:
+    """Sane metavars everywhere (``--out DIR``, ``--seed N``, ``--policy [gradient|qp]``):
+    typer would print the Python type (``<path>``, ``<int range>``, ``<str>``)."""
+    for sub in getattr(cmd, "commands", {}).values():
+        _set_metavars(sub)
+    for prm in cmd.params:
+        if getattr(prm, "is_flag", False) or prm.name is None:
+            continue
+        choices = _choices(prm.name)
+        if choices:
+            prm.metavar = "[" + "|".join(choices) + "]"
+        elif prm.name in _METAVARS:
+            prm.metavar = _METAVARS[prm.name]
+
+
 @functools.cache
 def command() -> Any:
     """The click command behind the app, built once (typer builds it on every call)."""
-    return typer.main.get_command(app)
+    cmd = typer.main.get_command(app)
+    _set_metavars(cmd)
+    return cmd
 
 
 def _fail(message: str, code: int = EXIT_INPUT) -> NoReturn:

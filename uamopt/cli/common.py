@@ -7,6 +7,7 @@ FIELD: what``, exit status :data:`EXIT_INPUT`).
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from uamopt import scenario as scenario_mod
@@ -31,3 +32,42 @@ def out_dir(out: Path) -> Path:
 def split_list(text: str) -> list[str]:
     """``a, b,c`` -> ``["a", "b", "c"]`` (empty items dropped)."""
     return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def configure_logging(*, quiet: bool = False, verbose: int = 0) -> None:
+    """The ``uamopt`` logger on stderr, one line per message (``uamopt: ...``).
+
+    Default: the steps of long commands (INFO) when stderr is a terminal, warnings only
+    otherwise (logs and CI stay clean); ``--quiet``: warnings only; ``-v``: INFO also
+    when not a terminal; ``-vv``: DEBUG. Library code only logs; this is the one place
+    that decides what is shown.
+    """
+    import logging
+
+    if quiet:
+        level = logging.WARNING
+    elif verbose >= 2:
+        level = logging.DEBUG
+    elif verbose == 1 or sys.stderr.isatty():
+        level = logging.INFO
+    else:
+        level = logging.WARNING
+    log = logging.getLogger("uamopt")
+    log.setLevel(level)
+    if not any(getattr(h, "_uamopt", False) for h in log.handlers):
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("uamopt: %(message)s"))
+        h._uamopt = True  # type: ignore[attr-defined]
+        log.addHandler(h)
+    for h in log.handlers:
+        if getattr(h, "_uamopt", False):
+            h.stream = sys.stderr  # a test runner may have swapped stderr since
+    log.propagate = False
+
+
+def show_progress(requested: bool) -> bool:
+    """Draw a progress bar only when asked, stderr is a terminal and not ``--quiet``."""
+    import logging
+
+    return bool(requested and sys.stderr.isatty()
+                and logging.getLogger("uamopt").getEffectiveLevel() <= logging.INFO)

@@ -19,6 +19,7 @@ saturation, independent of ``loads_mb``.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 from pathlib import Path
@@ -37,6 +38,8 @@ from uamopt.physics.netcalc import (
     schemes,
 )
 from uamopt.physics.netcalc_mc import simulate
+
+_log = logging.getLogger(__name__)
 
 # Level at which a failure probability counts as "reached 1" (the bound and the
 # simulation approach 1 only asymptotically).
@@ -186,6 +189,7 @@ def write_delay_bounds(scenario: Any, out_dir: Path, *, quick: bool = False,
     target = float(nc.delay_target_s)
     d_grid = np.asarray(nc.delay_grid_s, dtype=float)
 
+    _log.info("delay bounds: %d loads x %d server bounds", loads.size, len(METHODS))
     bounds = {m: scheme_bounds(nc, loads, method=m) for m in METHODS}  # type: ignore[arg-type]
     t_bounds = time.perf_counter() - t_start
 
@@ -210,6 +214,7 @@ def write_delay_bounds(scenario: Any, out_dir: Path, *, quick: bool = False,
     # Intervals at a Bonferroni level: "no bound below any interval" is then a
     # family-wise 95 % statement over every simulated (scheme, load, delay).
     level = 1 - 0.05 / (len(SCHEMES) * sim_loads.size * d_grid.size)
+    _log.info("delay bounds: Monte-Carlo check at %d loads", len(sim_loads))
     sim = simulate(nc, sim_loads, d_grid, n_packets=n_packets, n_reps=n_reps, seed=seed,
                    level=level)
     t_sim = time.perf_counter() - t0

@@ -16,8 +16,8 @@ during the run. Nothing is written when the run fails (bad input leaves no folde
 from __future__ import annotations
 
 import hashlib
+import logging
 import re
-import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -75,8 +75,7 @@ def sections(names: list[str], text: str | None = None) -> list[str]:
 
 
 @contextmanager
-def recording(out_dir: Path, command: str, *, resumable: bool = False,
-              stream=None) -> Iterator[Record]:
+def recording(out_dir: Path, command: str, *, resumable: bool = False) -> Iterator[Record]:
     """Run a command's writers inside; then write the manifest and the README.
 
     ``resumable``: files found and not rewritten are the run's own earlier results
@@ -111,7 +110,7 @@ def recording(out_dir: Path, command: str, *, resumable: bool = False,
             "data dictionary (docs/outputs.md):\n", how + "\n"]
     atomic_write_text(out / README, "\n".join(body + sections(tables, text)))
     if rec.untouched and not resumable:
-        stream = stream or sys.stderr
         shown = ", ".join(rec.untouched[:5]) + (" ..." if len(rec.untouched) > 5 else "")
-        print(f"note: {len(rec.untouched)} file(s) in {out} are from an earlier run "
-              f"(not written now, listed as stale in {MANIFEST}): {shown}", file=stream)
+        logging.getLogger("uamopt").warning(
+            "%d file(s) in %s are from an earlier run (not written now; listed as stale "
+            "in %s): %s", len(rec.untouched), out, MANIFEST, shown)

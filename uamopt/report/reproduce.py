@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
 import os
 import platform
@@ -40,6 +41,8 @@ from uamopt.study.reproduce.config import (
 from uamopt.study.reproduce.fig13 import fig13_claims, run_fig13
 from uamopt.study.reproduce.flights import Flight, fleet_rate, fly
 from uamopt.study.spec import instance_mapping
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["fig8", "reproduce"]
 
@@ -192,6 +195,7 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     timing: dict[str, float] = {}
 
     t0 = time.perf_counter()
+    _log.info("reproduce (%s): Fig. 8, delay bounds and their Monte-Carlo check", prof.name)
     claims = fig8(sc, out / "fig8", quick=prof.delay_quick, seed=seed)
     timing["fig8 (delay bounds + Monte Carlo)"] = time.perf_counter() - t0
 
@@ -199,6 +203,8 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     seeds = list(range(seed, seed + prof.n_seeds_flights))
     jobs = [(c, s, seed) for c in CONFIGS for s in SCHEMES]
     jobs += [(c, DEFAULT_SCHEME, s) for c in CONFIGS for s in seeds[1:]]
+    _log.info("reproduce: Fig. 9-12, %d flights of %g s on %d worker(s)", len(jobs),
+              prof.flight_s, nw)
     flights = fly(sc, jobs, duration_s=prof.flight_s, planner=prof.planner, workers=nw)
     jam = config_scenario(sc, "interference").interference
     timing["fig9-12 flights"] = time.perf_counter() - t0
@@ -219,6 +225,7 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     files["fig12"] = _plot_fig12(out / "fig12.png", main)
 
     t0 = time.perf_counter()
+    _log.info("reproduce: Fig. 13, the IPR sweep over fleet sizes (resumable study)")
     pooled = run_fig13(sc, out / "fig13", prof, seed, workers=nw, progress=progress)
     timing["fig13 study"] = time.perf_counter() - t0
     claims += fig13_claims(pooled)
