@@ -65,3 +65,16 @@ def test_to_pandas() -> None:
     df = log.to_pandas()
     assert len(df) == int(log.active.sum()) and list(df.columns) == list(log.columns())
     assert df["t_s"].max() == pytest.approx(1.0)
+
+
+def test_run_seed_drives_the_placement_unless_the_file_pins_it() -> None:
+    free = scenario.from_mapping({"schema": scenario.SCHEMA, "time": {"duration_s": 0.2}})
+    pinned = scenario.from_mapping({"schema": scenario.SCHEMA, "time": {"duration_s": 0.2},
+                                    "aircraft": {"generator": {"seed": 3}}})
+    a, b = (uamopt.simulate(free, seed=s).pos[0] for s in (0, 7))
+    assert not np.array_equal(a, b)
+    np.testing.assert_array_equal(uamopt.simulate(free).pos[0], a)  # default seed 0
+    c, d = (uamopt.simulate(pinned, seed=s).pos[0] for s in (0, 7))
+    np.testing.assert_array_equal(c, d)
+    x3, _, _ = pinned.initial_aircraft()
+    np.testing.assert_array_equal(c[:, 0], x3)

@@ -24,7 +24,8 @@ def _busy() -> Scenario:
     """Dense paper-like traffic that produces conflicts and switches quickly."""
     return _sc(time={"duration_s": 20.0},
                layer_switching={"p_ls": 0.8, "backoff_window_initial": 1},
-               aircraft={"generator": {"n_per_layer": 8, "spacing_m": 120.0, "jitter_m": 3.0}},
+               aircraft={"generator": {"n_per_layer": 8, "spacing_m": 120.0, "jitter_m": 3.0,
+                                       "seed": 0}},  # placement pinned; seed= drives the rest
                cpf={"w_attr": 1.0, "w_goal": 0.3})
 
 

@@ -99,14 +99,15 @@ class SimState:
                            for k, v in self.__dict__.items()})
 
 
-def initial_state(scenario) -> SimState:
-    """Initial state from ``scenario.initial_aircraft()``.
+def initial_state(scenario, seed: int | None = None) -> SimState:
+    """Initial state from ``scenario.initial_aircraft(seed)`` (``seed``: the run's, used
+    by an aircraft generator whose file pins none).
 
     Raises :class:`InputError` (field ``aircraft``) when there are no aircraft or when two
     adjacent aircraft of a layer start closer than the safe separation (the simulation
     would open with a conflict that no policy caused).
     """
-    x, layer, speed = scenario.initial_aircraft()
+    x, layer, speed = scenario.initial_aircraft(seed)
     x = np.asarray(x, dtype=float)
     layer = np.asarray(layer, dtype=np.int64)
     speed = np.asarray(speed, dtype=float)

@@ -316,7 +316,8 @@ class AircraftGenerator(_Section):
     # 15 m (was 20): initial gaps >= 150 - 2*15 = 120 m > d_safe(60 m/s) = 112 m, so no
     # generator seed starts in conflict (with 20 m some seeds did; docs/reproduce.md).
     jitter_m: NonNegFloat = 15.0
-    seed: Seed = 0
+    # None: the run's seed (``uamopt simulate --seed``) draws the jitter; a number pins it
+    seed: Seed | None = None
 
 
 class Aircraft(_Section):
@@ -479,10 +480,11 @@ class Scenario(_Section):
         return self
 
     # ---------------------------------------------------------------- helpers
-    def initial_aircraft(self) -> tuple[Any, Any, Any]:
+    def initial_aircraft(self, seed: int | None = None) -> tuple[Any, Any, Any]:
         """Initial (x_m[N], layer[N] int, speed_mps[N]) of every aircraft.
 
-        The generator draws its jitter from ``numpy.random.default_rng(seed)``.
+        The generator draws its jitter from ``numpy.random.default_rng(s)`` with ``s`` its
+        own ``seed`` when the file pins one, else the run's ``seed`` (0 when not given).
         """
         import numpy as np
 
@@ -496,7 +498,7 @@ class Scenario(_Section):
             return x, layer, v
         g = self.aircraft.generator
         assert g is not None
-        rng = np.random.default_rng(g.seed)
+        rng = np.random.default_rng(g.seed if g.seed is not None else (seed or 0))
         base = g.x0_m + g.spacing_m * np.arange(g.n_per_layer)
         xs, ls = [], []
         for n in g.layers:

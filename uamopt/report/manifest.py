@@ -91,7 +91,7 @@ def recording(out_dir: Path, command: str, *, resumable: bool = False) -> Iterat
     own = {MANIFEST, README}
     rec.written = sorted(n for n, st in after.items() if n not in own and before.get(n) != st)
     rec.untouched = sorted(n for n in after if n not in own and n not in rec.written)
-    from uamopt import __version__
+    from uamopt._version import __version__
 
     atomic_write_json(out / MANIFEST, {
         "command": command,

@@ -68,7 +68,7 @@ class Simulator:
                  planner: str = "lattice", switching: bool = True, seed: int = 0,
                  planner_settings: dict[str, Any] | None = None) -> None:
         self.sc = scenario
-        self.state: SimState = initial_state(scenario)
+        self.state: SimState = initial_state(scenario, seed)
         self._check_layers()
         self.rng = np.random.default_rng(seed)
         self.seed = seed
@@ -211,6 +211,14 @@ class Simulator:
         # conflicts still open at the end get no conflict_end event (censored; the metrics
         # recompute the episodes from the trace)
         return log
+
+
+def _seeded(planner: str) -> bool:
+    """Whether the planner backend takes a ``seed`` setting."""
+    from uamopt import backends
+
+    return planner != "none" and planner in backends.names() and \
+        "seed" in backends.get(planner).defaults
 
 
 def simulate(scenario, **kw: Any) -> SimLog:
