@@ -24,7 +24,8 @@ def _model(path: Path):
 def test_ipopt_equals_closed_form(path: Path) -> None:
     m = _model(path)
     r = backends.get("ipopt", "p1").solve(m, {})
-    assert r.status is Status.OPTIMAL and r.max_violation == 0.0
+    # IPOPT cannot certify a global optimum; the closed form below does
+    assert r.status is Status.LOCALLY_OPTIMAL and r.max_violation == 0.0
     star = m.closed_form()
     cap_star = ch.data_rate(m.bs, m.ris, m.ac, m.params, "continuous", None, m.interferer)
     assert m.capacity_bps(star) == pytest.approx(float(cap_star), rel=1e-12)

@@ -20,7 +20,8 @@ FEAS_TOL = 1e-6
 class Status(enum.Enum):
     """Backend-independent outcome. Each backend maps its own codes onto these."""
 
-    OPTIMAL = "optimal"
+    OPTIMAL = "optimal"  # certified: convex problem, or an exact method (lattice)
+    LOCALLY_OPTIMAL = "locally_optimal"  # local optimality conditions hold (IPOPT on an NLP)
     FEASIBLE = "feasible"  # a point within tolerance, optimality not certified
     ITERATION_LIMIT = "iteration_limit"
     TIME_LIMIT = "time_limit"
@@ -35,11 +36,13 @@ class Status(enum.Enum):
 
     @property
     def success(self) -> bool:
-        return self in (Status.OPTIMAL, Status.FEASIBLE)
+        return self in (Status.OPTIMAL, Status.LOCALLY_OPTIMAL, Status.FEASIBLE)
 
 
 _MESSAGES = {
     Status.OPTIMAL: "solved to optimality within tolerance",
+    Status.LOCALLY_OPTIMAL: "a local optimum (KKT conditions within tolerance); global "
+                            "optimality not certified",
     Status.FEASIBLE: "feasible point found; optimality not certified",
     Status.ITERATION_LIMIT: "stopped at the iteration limit",
     Status.TIME_LIMIT: "stopped at the time limit",
@@ -114,6 +117,7 @@ def finalize(model: Model, result: Result, feas_tol: float = FEAS_TOL) -> Result
     fun, viol = model.evaluate(np.asarray(result.x, dtype=float))
     status = result.status
     if status.success and viol > feas_tol:
-        status = Status.INFEASIBLE if status is Status.OPTIMAL else Status.ERROR
+        status = (Status.INFEASIBLE if status in (Status.OPTIMAL, Status.LOCALLY_OPTIMAL)
+                  else Status.ERROR)
     msg = result.message or status.message
     return replace(result, fun=float(fun), max_violation=float(viol), status=status, message=msg)

@@ -42,8 +42,10 @@ DEFAULTS: dict[str, Any] = {
     "print_level": 0,
 }
 
+# IPOPT finds a KKT point: on our non-convex NLPs (P1-P4) that is a local optimum, never a
+# certified global one (the lattice backend certifies P4's).
 STATUS_MAP: dict[str, Status] = {
-    "Solve_Succeeded": Status.OPTIMAL,
+    "Solve_Succeeded": Status.LOCALLY_OPTIMAL,
     "Solved_To_Acceptable_Level": Status.FEASIBLE,
     "Feasible_Point_Found": Status.FEASIBLE,
     "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
