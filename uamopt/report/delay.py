@@ -157,13 +157,15 @@ def _plot(path: Path, nc: Any, b: Bounds, panel_loads: np.ndarray, eps: np.ndarr
         ax.set_title(f"({tag}) {LABELS[name]}")
         ax.legend(fontsize=7, title="load")
     ax = axes[3]
-    for name in SCHEMES:
+    for k, name in enumerate(SCHEMES):  # colour: the scheme; style: what (labelled once)
         c = colours[name]
-        ax.plot(b.loads, p_d[name]["union"], color=c, label=f"{LABELS[name]}: union bound")
-        ax.plot(b.loads, p_d[name]["mgf"], color=c, ls="--", lw=0.8, label="  MGF bound")
+        ax.plot(b.loads, p_d[name]["union"], color=c, label=f"{LABELS[name]} (union bound)")
+        ax.plot(b.loads, p_d[name]["mgf"], color=c, ls="--", lw=0.8,
+                label="MGF bound (dashed)" if k == 0 else None)
         s = sim_d[name]
         ax.errorbar(sim_loads, s["p"], yerr=[s["p"] - s["lo"], s["hi"] - s["p"]], color=c,
-                    fmt="o", ms=3, capsize=2, lw=0.8, label="  simulation (simultaneous CI)")
+                    fmt="o", ms=3, capsize=2, lw=0.8,
+                    label="simulation, simultaneous CI (dots)" if k == 0 else None)
     ax.set_xlabel("load (Mb/s offered, Poisson packets)")
     ax.set_ylabel(f"P{{D > {nc.delay_target_s:g} s}}")
     ax.set_title(f"(d) P{{D > {nc.delay_target_s:g} s}} vs load ({nc.service_model} model)")

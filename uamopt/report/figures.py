@@ -19,7 +19,7 @@ import numpy as np
 from uamopt.fleet import SWITCHING
 from uamopt.io import atomic_savefig
 
-__all__ = ["FIELD_PANELS", "aircraft_colors", "field_panel_values", "plot_field",
+__all__ = ["FIELD_PANELS", "FIELD_UNITS", "aircraft_colors", "aircraft_legend", "field_panel_values", "plot_field",
            "plot_fields", "plot_trajectories", "plot_velocity", "save"]
 
 #: Fig. 12's panels: title and what is plotted (weighted field values; (a)/(b) the CPF
@@ -28,6 +28,12 @@ FIELD_PANELS: tuple[str, ...] = (
     "(a) |total force| [m/s^2]", "(b) |total force without goal| [m/s^2]",
     "(c) repulsive w3 F_repu", "(d) attractive w1 F_attr", "(e) stable w2 F_stab",
     "(f) layered w4 F_layer",
+)
+#: y-axis label of each Fig. 12 panel: the unit of the plotted quantity (the weights are
+#: unitless numbers, so w*F has the unit of F: docs/outputs.md, trajectories.csv)
+FIELD_UNITS: tuple[str, ...] = (
+    "[m/s^2]", "[m/s^2]", "w3 F_repu [1/m^2]", "w1 F_attr [m^2]", "w2 F_stab [m^2/s^2]",
+    "w4 F_layer [m^2]",
 )
 
 
@@ -50,6 +56,28 @@ def aircraft_colors(n: int) -> list[Any]:
         return ["0.4"] * n
     cmap = plt.get_cmap("tab20" if n > 10 else "tab10")
     return [cmap(i % cmap.N) for i in range(n)]
+
+
+def aircraft_legend(fig: Any, colors: Sequence[Any], layers: Sequence[int]) -> None:
+    """One legend for the figure: a colour per aircraft, with its starting layer."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=c, lw=1.5) for c in colors]
+    labels = [f"aircraft {i} (layer {int(lay)})" for i, lay in enumerate(layers)]
+    fig.legend(handles, labels, loc="outside right center", fontsize=7, frameon=False)
+
+
+def _all_zero(values: np.ndarray) -> bool:
+    v = np.asarray(values, dtype=float)
+    fin = v[np.isfinite(v)]
+    return fin.size == 0 or bool(np.all(np.abs(fin) < 1e-12))
+
+
+def _say_zero(ax: Any) -> None:
+    """An identically zero panel says so instead of drawing flat lines."""
+    ax.text(0.5, 0.5, "identically 0 in this run", transform=ax.transAxes, ha="center",
+            va="center", color="0.4", fontsize=9)
+    ax.set_yticks([])
 
 
 def _line_kw(colors: Sequence[Any] | None, i: int, lw: float) -> dict[str, Any]:
@@ -86,8 +114,11 @@ def plot_velocity(flight: Any, component: int, ax: Any = None, *,
     """Fig. 11: velocity component 0 (v_x, a) or 1 (v_y, b) [m/s] against t [s]."""
     ax = _axes(ax)
     v = np.where(np.asarray(flight.active), flight.vel[..., component], np.nan)
-    for i in range(v.shape[1]):
-        ax.plot(flight.t_s, v[:, i], **_line_kw(colors, i, lw))
+    if _all_zero(v):
+        _say_zero(ax)
+    else:
+        for i in range(v.shape[1]):
+            ax.plot(flight.t_s, v[:, i], **_line_kw(colors, i, lw))
     name = ("(a) horizontal velocity", "(b) vertical velocity")[component]
     ax.set(xlabel="t [s]", ylabel=("v_x [m/s]", "v_y [m/s]")[component], title=name)
     return ax
@@ -107,9 +138,16 @@ def field_panel_values(flight: Any, weights: np.ndarray) -> list[np.ndarray]:
 
 def plot_field(t_s: np.ndarray, values: np.ndarray, title: str, ax: Any = None, *,
                colors: Sequence[Any] | None = None, lw: float = 0.8,
-               fleet_mean: bool = False) -> Any:
-    """One Fig. 12 panel: ``values [T, N]`` against t [s], optionally the fleet mean."""
+               fleet_mean: bool = False, ylabel: str = "") -> Any:
+    """One Fig. 12 panel: ``values [T, N]`` against t [s], optionally the fleet mean; an
+    identically zero panel says so instead of drawing flat lines."""
     ax = _axes(ax)
+    ax.set(title=title, xlabel="t [s]", ylabel=ylabel)
+    ax.title.set_fontsize(9)
+    if _all_zero(values):
+        _say_zero(ax)
+        ax.set_xlim(float(t_s[0]), float(t_s[-1]))
+        return ax
     for i in range(values.shape[1]):
         ax.plot(t_s, values[:, i], **_line_kw(colors, i, lw))
     if fleet_mean:
@@ -127,9 +165,9 @@ def plot_fields(flight: Any, weights: np.ndarray, axes: Any = None, *,
         import matplotlib.pyplot as plt
 
         axes = plt.subplots(2, 3, figsize=(14, 7))[1]
-    for ax, title, v in zip(np.ravel(axes), FIELD_PANELS, field_panel_values(flight, weights),
-                            strict=True):
-        plot_field(flight.t_s, v, title, ax, colors=colors, fleet_mean=fleet_mean)
+    for ax, title, unit, v in zip(np.ravel(axes), FIELD_PANELS, FIELD_UNITS,
+                                  field_panel_values(flight, weights), strict=True):
+        plot_field(flight.t_s, v, title, ax, colors=colors, fleet_mean=fleet_mean, ylabel=unit)
     if fleet_mean:
         np.ravel(axes)[0].legend(fontsize=7)
     return axes
@@ -139,7 +177,8 @@ def save(fig: Any, path: Path, dpi: int = 120) -> Path:
     """Lay out ``fig``, write it to ``path`` atomically, close it; the path."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:  # a constrained layout (outside legend) stays
+        fig.tight_layout()
     try:
         return atomic_savefig(fig, path, dpi=dpi)
     finally:

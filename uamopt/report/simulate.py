@@ -69,25 +69,31 @@ def _figures(log, sc, out: Path, title: str) -> list[Path]:
     paths = []
 
     # Fig. 10: trajectories
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = plt.subplots(figsize=(10.5, 4), layout="constrained")
     starts = [(e["x_m"], sc.layers.heights_m[e["layer"]]) for e in log.events
               if e["type"] == "start"]
     figures.plot_trajectories(log, sc.layers.heights_m, ax, colors=colors,
                               lw=1.2 if few else 0.4, switch_starts=starts)
     ax.set(title=f"Trajectories ({title})", xlim=(sc.airspace.x_min_m, sc.airspace.x_max_m))
+    if few:
+        figures.aircraft_legend(fig, colors, log.layer[0])
     paths.append(figures.save(fig, out / "trajectories.png"))
 
     # Fig. 11: horizontal and vertical velocity
-    fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axs = plt.subplots(1, 2, figsize=(12.5, 4), layout="constrained")
     for c in (0, 1):
         figures.plot_velocity(log, c, axs[c], colors=colors, lw=1.0 if few else 0.4)
     fig.suptitle(title)
+    if few:
+        figures.aircraft_legend(fig, colors, log.layer[0])
     paths.append(figures.save(fig, out / "velocity.png"))
 
     # Fig. 12: fields over time
-    fig, axs = plt.subplots(2, 3, figsize=(14, 7))
+    fig, axs = plt.subplots(2, 3, figsize=(15.5, 7), layout="constrained")
     figures.plot_fields(log, field_weights(sc), axs, colors=colors)
     fig.suptitle(f"Composite potential field over time ({title})")
+    if few:
+        figures.aircraft_legend(fig, colors, log.layer[0])
     paths.append(figures.save(fig, out / "fields.png"))
 
     # Fig. 9-like: data rate of the high-layer aircraft
@@ -111,18 +117,33 @@ def _animation(log, sc, out: Path, max_frames: int = 120) -> Path:
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     frames = np.unique(np.linspace(0, log.n_samples - 1, min(max_frames, log.n_samples)).astype(int))
-    fig, ax = plt.subplots(figsize=(9, 3.5))
+    from matplotlib.lines import Line2D
+
+    fig, ax = plt.subplots(figsize=(9, 3.8), layout="constrained")  # room for the x label
     for hl in sc.layers.heights_m:
         ax.axhline(hl, color="0.85", lw=0.8, ls="--", zorder=0)
     ax.set(xlim=(sc.airspace.x_min_m, sc.airspace.x_max_m),
            ylim=(-10, max(sc.layers.heights_m) + 30), xlabel="x [m]", ylabel="height [m]")
-    sc_pts = ax.scatter([], [], s=18)
+    bs = np.asarray(sc.base_station.position_m, dtype=float)
+    ax.plot(*bs, "k^", ms=10, clip_on=False, zorder=3)
+    if sc.ris.stationary_position_m is not None and sc.ris.mounting == "stationary":
+        ax.plot(*sc.ris.stationary_position_m, "gs", ms=8, zorder=3)
+    sc_pts = ax.scatter([], [], s=18, zorder=4)
     txt = ax.text(0.01, 0.92, "", transform=ax.transAxes)
+    ax.legend(handles=[Line2D([], [], marker="^", color="k", ls="", label="base station"),
+                       Line2D([], [], marker="o", color="tab:green", ls="", label="RIS carrier"),
+                       Line2D([], [], marker="o", color="tab:blue", ls="", label="aircraft"),
+                       Line2D([], [], marker="o", color="tab:red", ls="", label="switching layer")],
+              loc="upper right", fontsize=7, ncol=4)
 
     def draw(k: int):
         a = log.active[k]
+        carriers = np.zeros(log.n_aircraft, dtype=bool)
+        srv = log.server[k][log.server[k] >= 0]
+        carriers[srv[srv < log.n_aircraft]] = True
         sc_pts.set_offsets(log.pos[k][a])
-        sc_pts.set_color(np.where(log.sw_state[k][a] == SWITCHING, "tab:red", "tab:blue"))
+        color = np.where(carriers[a], "tab:green", "tab:blue")
+        sc_pts.set_color(np.where(log.sw_state[k][a] == SWITCHING, "tab:red", color))
         txt.set_text(f"t = {log.t_s[k]:.1f} s")
         return sc_pts, txt
 
