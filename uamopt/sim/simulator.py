@@ -213,14 +213,6 @@ class Simulator:
         return log
 
 
-def _seeded(planner: str) -> bool:
-    """Whether the planner backend takes a ``seed`` setting."""
-    from uamopt import backends
-
-    return planner != "none" and planner in backends.names() and \
-        "seed" in backends.get(planner).defaults
-
-
 def simulate(scenario, **kw: Any) -> SimLog:
     """Convenience: ``Simulator(scenario, **kw).run(progress)``; ``progress`` as in
     :meth:`Simulator.run` (a callback, or a bool)."""
