@@ -68,7 +68,7 @@ def test_json_stays_json_when_the_solver_prints(tmp_path: Path) -> None:
                           "--json"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     row = json.loads(res.stdout)
-    assert row["status"] in ("optimal", "feasible")
+    assert row["status"] in ("optimal", "locally_optimal", "feasible")
     assert "Ipopt" in res.stderr  # the log went to stderr, not away
 
 

@@ -235,8 +235,9 @@ def reproduce(
     from uamopt.report.manifest import recording
     from uamopt.report.reproduce import reproduce as run
 
+    out = out_dir(out)  # before any work (and before the manifest looks at it)
     with recording(out, "uamopt reproduce", resumable=True):  # Fig. 13's sweep resumes
-        res = run(out_dir(out), quick=quick, seed=seed, workers=workers,
+        res = run(out, quick=quick, seed=seed, workers=workers,
                   progress=show_progress(progress))
     held = sum(bool(c["holds"]) for c in res["claims"])
     typer.echo(f"{out}/report.md: {held} of {len(res['claims'])} claims hold "
