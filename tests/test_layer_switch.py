@@ -95,12 +95,13 @@ def test_switch_reaches_target_layer_at_target_speed() -> None:
     np.testing.assert_allclose(st.vel[1], [sc.layers.speeds_mps[2], 0.0], atol=1e-9)
 
 
-# ------------------------------------------------------------ check_arrival_gap (variant)
+# ------------------------------------------------------- arrival-gap check (gap-checked)
 def _landing_setup(check: bool, slot_offset_m: float):
     """Aircraft 1 (low layer) in conflict with 2 ahead of it; layer 2 holds one aircraft
     (5) placed ``slot_offset_m`` ahead of 1's predicted landing point at landing time; the
     other aircraft are moved far away (inactive)."""
-    sc = Scenario.model_validate({"layer_switching": {"p_ls": 1.0, "check_arrival_gap": check}})
+    sc = Scenario.model_validate({"layer_switching": {"p_ls": 1.0,
+                                                       "policy": "gap-checked" if check else "paper-text"}})
     st = initial_state(sc)
     st.pos[1, 0] = st.pos[2, 0] - 40.0  # conflict (d_safe 72 m)
     keep = [1, 2, 5]
@@ -223,7 +224,7 @@ def test_arrival_gap_defers_start_by_backoff() -> None:
 
 def test_arrival_free_matches_bruteforce() -> None:
     rng = np.random.default_rng(3)
-    sc = Scenario.model_validate({"layer_switching": {"check_arrival_gap": True},
+    sc = Scenario.model_validate({"layer_switching": {"policy": "gap-checked"},
                                   "aircraft": {"generator": {"n_per_layer": 40}},
                                   "airspace": {"x_max_m": 20000.0}})
     st = initial_state(sc)

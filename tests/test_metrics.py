@@ -27,9 +27,18 @@ def _trace():
     return x, layer, inl, ds
 
 
+def _codes(x, ds, h=None, vx=None, look_ahead_s=0.0):
+    """3-D conflict codes of a level trace at height 100 m (or ``h``)."""
+    h = np.full_like(x, 100.0) if h is None else h
+    pos = np.stack([x, h], -1)
+    vel = np.stack([np.zeros_like(x) if vx is None else vx, np.zeros_like(x)], -1)
+    return metrics.trace_conflicts(pos, vel, np.ones(x.shape, bool), ds, c_vert_s=1.0,
+                                   vertical_min_m=30.0, look_ahead_s=look_ahead_s)
+
+
 def test_ipr_by_hand() -> None:
     x, layer, inl, ds = _trace()
-    codes, _ = metrics._trace_codes(x, np.zeros_like(x), layer, inl, ds)
+    codes = _codes(x, ds)
     eps = metrics.episodes(codes, 0.1)
     dur = sorted(e["duration_s"] for e in eps)
     np.testing.assert_allclose(dur, [0.1, 0.3, 0.6])
@@ -46,11 +55,13 @@ def test_ipr_by_hand() -> None:
     assert g == 40.0 and r == pytest.approx(0.8)
 
 
-def test_switching_aircraft_is_not_adjacent() -> None:
+def test_switching_aircraft_judged_in_3d() -> None:
     x, layer, inl, ds = _trace()
-    inl[:, 1] = False  # aircraft 1 is on a switch profile throughout
-    codes, _ = metrics._trace_codes(x, np.zeros_like(x), layer, inl, ds)
-    assert all(c.size == 0 for c in codes)  # 0 -> 2 gap >= 200 m
+    h = np.full_like(x, 100.0)
+    h[:, 1] = 140.0  # aircraft 1 on its way up, 40 m above: vertically separated (>= 30 m)
+    assert all(c.size == 0 for c in _codes(x, ds, h))
+    h[:, 1] = 120.0  # 20 m above: inside the vertical requirement, same pairs as level flight
+    assert [c.tolist() for c in _codes(x, ds, h)] == [c.tolist() for c in _codes(x, ds)]
 
 
 def test_sunil_ipr_by_hand() -> None:
@@ -58,16 +69,32 @@ def test_sunil_ipr_by_hand() -> None:
     t = 12
     x = np.zeros((t, 2))
     vx = np.zeros((t, 2))
-    x[:, 1] = 100.0 - 10.0 * np.arange(t) * 0.1 * 0  # static gap first
+    x[:, 1] = 100.0  # static gap in the trace, the velocity closes it in the prediction
     vx[:, 1] = -10.0
     # predicted gap at look-ahead 6 s: 100 - 60 = 40 < 50 -> predicted conflict at all samples
-    layer = np.ones((t, 2), dtype=np.int64)
-    inl = np.ones((t, 2), bool)
     ds = np.full((t, 2), 50.0)
-    s = metrics.sunil_ipr(x, vx, layer, inl, ds, 0.1, 6.0)
+
+    def s_ipr(x, la):
+        return metrics.sunil_ipr(_codes(x, ds), _codes(x, ds, vx=vx, look_ahead_s=la), 0.1, la)
+
+    s = s_ipr(x, 6.0)
     assert s["n_conflicts"] == 1 and s["n_intrusions"] == 0 and s["ipr"] == 1.0
     x[7, 1] = 45.0  # actual loss of separation during the episode
-    s = metrics.sunil_ipr(x, vx, layer, inl, ds, 0.1, 6.0)
+    s = s_ipr(x, 6.0)
     assert s["n_intrusions"] == 1 and s["ipr"] == 0.0
-    s = metrics.sunil_ipr(x, vx, layer, inl, ds, 0.1, 4.0)  # 100 - 40 = 60: only the loss
+    s = s_ipr(x, 4.0)  # 100 - 40 = 60: only the loss
     assert s["n_conflicts"] == 1 and s["n_intrusions"] == 1
+
+
+def test_min_separation_3d_by_hand() -> None:
+    pos = np.zeros((2, 3, 2))
+    pos[:, :, 1] = 100.0
+    pos[:, 1, 0] = [80.0, 70.0]
+    pos[:, 2, 0] = 300.0
+    pos[1, 2] = [90.0, 150.0]  # switching aircraft 2 at (90, 150): 53.85 m from aircraft 1
+    act = np.ones((2, 3), bool)
+    sw = np.zeros((2, 3), bool)
+    sw[1, 2] = True
+    d, d_sw = metrics.min_separation_3d(pos, act, sw)
+    assert d == pytest.approx(np.hypot(20.0, 50.0))  # below the level pair's 70 m
+    assert d_sw == pytest.approx(np.hypot(20.0, 50.0))

@@ -57,9 +57,9 @@ def test_switches_happen_and_land(busy_log) -> None:
         assert abs(e["h_m"] - sc.layers.heights_m[e["target"]]) < 1e-3
         assert abs(e["vx_mps"] - sc.layers.speeds_mps[e["target"]]) < 1e-6
         assert abs(e["vy_mps"]) < 1e-3
-    starts = {e["aircraft"]: e for e in log.events_of("start")}
+    starts = log.events_of("start")
     for e in done:  # the switch lasted its plan, between t_ls and t_ls + 2 dt
-        s = starts[e["aircraft"]]
+        s = [a for a in starts if a["aircraft"] == e["aircraft"] and a["t_s"] < e["t_s"]][-1]
         dur = e["t_s"] - s["t_s"]
         assert s["t_ls"] - 1e-9 <= dur < s["t_ls"] + 2 * sc.time.dt_s + 1e-9
 

@@ -16,9 +16,9 @@ from numpy.typing import NDArray
 from uamopt.errors import InputError
 from uamopt.params import d_safe_of
 from uamopt.physics.kinematics import Reference
-from uamopt.physics.safety import conflicts, layer_neighbours
+from uamopt.physics.safety import conflict_pairs
 
-__all__ = ["IDLE", "PENDING", "SWITCHING", "SimState", "initial_state"]
+__all__ = ["IDLE", "PENDING", "SWITCHING", "SimState", "detect", "initial_state"]
 
 #: Switching states (column ``sw_state``).
 IDLE = 0  # flying in its layer under the CPF policy
@@ -99,13 +99,23 @@ class SimState:
                            for k, v in self.__dict__.items()})
 
 
+def detect(pos: FloatA, vel: FloatA, active: BoolA, d_safe: FloatA, scenario) -> tuple[IntA, IntA]:
+    """The scenario's 3-D conflict pairs ``(followers, leaders)``: the one rule used by the
+    simulator's decisions, its events and the metrics
+    (:func:`uamopt.physics.safety.conflict_pairs` with the scenario's ``c_vert_s`` and
+    ``vertical_min_m``; ``d_safe`` is the follower's horizontal requirement)."""
+    s = scenario.safety
+    return conflict_pairs(pos, vel, d_safe, c_vert=s.c_vert_s, vertical_min_m=s.vertical_min_m,
+                          active=active)
+
+
 def initial_state(scenario, seed: int | None = None) -> SimState:
     """Initial state from ``scenario.initial_aircraft(seed)`` (``seed``: the run's, used
     by an aircraft generator whose file pins none).
 
-    Raises :class:`InputError` (field ``aircraft``) when there are no aircraft or when two
-    adjacent aircraft of a layer start closer than the safe separation (the simulation
-    would open with a conflict that no policy caused).
+    Raises :class:`InputError` (field ``aircraft``) when there are no aircraft or, unless
+    ``aircraft.allow_start_in_conflict``, when two aircraft start in conflict (the
+    simulation would open with a conflict that no policy caused).
     """
     x, layer, speed = scenario.initial_aircraft(seed)
     x = np.asarray(x, dtype=float)
@@ -116,18 +126,18 @@ def initial_state(scenario, seed: int | None = None) -> SimState:
         raise InputError("no aircraft to simulate", field="aircraft")
     heights = np.asarray(scenario.layers.heights_m, dtype=float)
     ds = d_safe_of(speed, scenario)
-    fc, _ = conflicts(x, layer, ds)
-    if np.any(fc):
-        i = int(np.flatnonzero(fc)[0])
-        j = int(layer_neighbours(x, layer)[0][i])  # the leader of the conflicting pair
+    pos = np.stack([x, heights[layer]], axis=1)
+    vel = np.stack([speed, np.zeros(n)], axis=1)
+    f, lead = detect(pos, vel, np.ones(n, bool), ds, scenario)
+    if f.size and not scenario.aircraft.allow_start_in_conflict:
+        i, j = int(f[0]), int(lead[0])
         gap = x[j] - x[i]
         raise InputError(
             f"aircraft {i} and {j} start in conflict in layer {layer[i]}: gap {gap:.1f} m "
-            f"< d_safe {ds[i]:.1f} m at {speed[i]:.1f} m/s ({int(fc.sum())} conflicting pair(s)); "
-            "space them further apart or lower the safety parameters",
+            f"< d_safe {ds[i]:.1f} m at {speed[i]:.1f} m/s ({f.size} conflicting pair(s)); "
+            "space them further apart, lower the safety parameters or set "
+            "aircraft.allow_start_in_conflict = true",
             field="aircraft")
-    pos = np.stack([x, heights[layer]], axis=1)
-    vel = np.stack([speed, np.zeros(n)], axis=1)
     w0 = scenario.layer_switching.backoff_window_initial
     return SimState(
         pos=pos, vel=vel, layer=layer.copy(), active=np.ones(n, dtype=bool),

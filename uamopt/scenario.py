@@ -188,6 +188,10 @@ class Safety(_Section):
     detect_delay_s: NonNegFloat = 0.3  # t1
     react_delay_s: NonNegFloat = 0.5  # t2
     c_vert_s: PosFloat = 1.0
+    # Floor of the vertical requirement of the 3-D conflict rule [m] (docs/assumptions.md,
+    # "3-D separation"): two aircraft closer than d_safe horizontally are in conflict when
+    # their height difference is below max(vertical_min_m, c_vert ||v|| cos gamma).
+    vertical_min_m: PosFloat = 30.0
 
     @model_validator(mode="after")
     def _check(self) -> Safety:
@@ -285,14 +289,23 @@ class Time(_Section):
 class LayerSwitching(_Section):
     enabled: Flag = True
     p_ls: Prob = 0.4
-    rule: Literal["text", "listing"] = "text"  # text: p_ls one side, 2 p_ls both (docs/assumptions.md A19)
+    # Switching policy (docs/simulator.md, "Switching policies"): "paper-text" (Alg. 3, the
+    # prose's p_ls one side / 2 p_ls both sides, docs/assumptions.md A19), "paper-listing"
+    # (Alg. 3 as printed, the two swapped), "gap-checked" (paper-text, but only into a
+    # landing gap >= d_safe predicted at arrival, request aborted if it closes),
+    # "assignment" (a MILP per decision step, A24).
+    policy: Literal["paper-text", "paper-listing", "gap-checked", "assignment"] = "paper-text"
     backoff_window_initial: Annotated[PosInt, Field(le=MAX_BACKOFF_WINDOW)] = 4
     backoff_window_cap: Annotated[PosInt, Field(le=MAX_BACKOFF_WINDOW)] = 32
     # Simulator choices (docs/simulator.md, layer switching):
     min_target_layer: NonNegInt = 1  # the ground (0) is not a cruise layer
     density_window_m: PosFloat = 500.0  # local traffic density window (+/-) for the target
     competition_range_m: PosFloat = 1000.0  # requests farther apart do not compete
-    check_arrival_gap: Flag = False  # True: request only if the arrival point is d_safe clear
+    # assignment policy: weight of one manoeuvre [s of conflict time], prediction horizon
+    # [s], HiGHS time limit per decision [s] (then Alg. 3 decides, an event says so)
+    assignment_switch_cost_s: NonNegFloat = 0.5
+    assignment_horizon_s: Annotated[PosFloat, Field(le=60.0)] = 10.0
+    assignment_time_limit_s: Annotated[PosFloat, Field(le=10.0)] = 0.05
 
     @model_validator(mode="after")
     def _check(self) -> LayerSwitching:
@@ -318,6 +331,11 @@ class AircraftGenerator(_Section):
     jitter_m: NonNegFloat = 15.0
     # None: the run's seed (``uamopt simulate --seed``) draws the jitter; a number pins it
     seed: Seed | None = None
+    # "spaced": x0_m + k spacing_m + jitter (conflict-free for the defaults); "uniform":
+    # n_per_layer positions per layer drawn uniformly in range_m (the paper's Fig. 13
+    # placement, which starts in conflict when the layer is crowded).
+    placement: Literal["spaced", "uniform"] = "spaced"
+    range_m: Point = (0.0, 2000.0)
 
 
 class Aircraft(_Section):
@@ -325,6 +343,9 @@ class Aircraft(_Section):
 
     list: Annotated[tuple[AircraftSpec, ...], Field(max_length=MAX_AIRCRAFT)] | None = None
     generator: AircraftGenerator | None = None
+    # False (default): a start with two aircraft in conflict is an input error; True: the
+    # simulation opens with those conflicts (overcrowded layers, paper Fig. 13).
+    allow_start_in_conflict: Flag = False
 
     @model_validator(mode="after")
     def _check(self) -> Aircraft:
@@ -443,6 +464,9 @@ class Scenario(_Section):
         if self.dynamics.v_max_mps < max(self.layers.speeds_mps):
             raise ValueError("dynamics.v_max_mps: below the top layer's expected speed")
         lo, hi = self.airspace.x_min_m, self.airspace.x_max_m
+        if self.safety.vertical_min_m >= self.layers.spacing_m:
+            raise ValueError("safety.vertical_min_m: must be below the layer spacing, else "
+                             "level flight in adjacent layers is a conflict")
         if self.ris.mounting == "stationary":
             x, h = self.ris.stationary_position_m  # type: ignore[misc]
             if not lo <= x <= hi:
@@ -472,18 +496,25 @@ class Scenario(_Section):
                     raise ValueError(f"aircraft.generator.layers: no layer {n}")
             if len(set(g.layers)) != len(g.layers):
                 raise ValueError("aircraft.generator.layers: a layer is listed twice")
-            if g.jitter_m >= g.spacing_m / 2:
-                raise ValueError("aircraft.generator.jitter_m: must be below spacing_m/2")
-            last = g.x0_m + (g.n_per_layer - 1) * g.spacing_m + g.jitter_m
-            if g.n_per_layer and (g.x0_m - g.jitter_m < lo or last > hi):
-                raise ValueError("aircraft.generator: aircraft would start outside the airspace")
+            if g.placement == "uniform":
+                a, b = g.range_m
+                if not lo <= a < b <= hi:
+                    raise ValueError(f"aircraft.generator.range_m: [{a}, {b}] must be an "
+                                     f"increasing range inside the airspace [{lo}, {hi}]")
+            else:
+                if g.jitter_m >= g.spacing_m / 2:
+                    raise ValueError("aircraft.generator.jitter_m: must be below spacing_m/2")
+                last = g.x0_m + (g.n_per_layer - 1) * g.spacing_m + g.jitter_m
+                if g.n_per_layer and (g.x0_m - g.jitter_m < lo or last > hi):
+                    raise ValueError("aircraft.generator: aircraft would start outside the airspace")
         return self
 
     # ---------------------------------------------------------------- helpers
     def initial_aircraft(self, seed: int | None = None) -> tuple[Any, Any, Any]:
         """Initial (x_m[N], layer[N] int, speed_mps[N]) of every aircraft.
 
-        The generator draws its jitter from ``numpy.random.default_rng(s)`` with ``s`` its
+        The generator draws its jitter (``placement = "spaced"``) or the positions
+        (``"uniform"``, sorted per layer) from ``numpy.random.default_rng(s)`` with ``s`` its
         own ``seed`` when the file pins one, else the run's ``seed`` (0 when not given).
         """
         import numpy as np
@@ -502,7 +533,10 @@ class Scenario(_Section):
         base = g.x0_m + g.spacing_m * np.arange(g.n_per_layer)
         xs, ls = [], []
         for n in g.layers:
-            xs.append(base + rng.uniform(-g.jitter_m, g.jitter_m, g.n_per_layer))
+            if g.placement == "uniform":
+                xs.append(np.sort(rng.uniform(g.range_m[0], g.range_m[1], g.n_per_layer)))
+            else:
+                xs.append(base + rng.uniform(-g.jitter_m, g.jitter_m, g.n_per_layer))
             ls.append(np.full(g.n_per_layer, n, dtype=int))
         x = np.concatenate(xs) if xs else np.zeros(0)
         x = np.clip(x, self.airspace.x_min_m, self.airspace.x_max_m)

@@ -6,18 +6,26 @@ State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
       ^                             |  separation restored: cancel               | t_ls elapsed:
       +-----------------------------+--------------------------------------------+ completion
 
-* **Trigger** (docs/assumptions.md A19). An IDLE aircraft whose gap to the aircraft ahead (``d_if``) or
-  behind (``d_ir``) is below ``d_safe`` requests a switch with probability ``p_ls`` if one
-  side is in conflict and ``min(1, 2 p_ls)`` if both are (``rule = "text"``, the default,
-  the paper's prose); ``rule = "listing"`` swaps the two (Alg. 3 as printed). The listing's
+* **Policies** (``layer_switching.policy``): ``paper-text`` (this state machine with the
+  text's trigger), ``paper-listing`` (the listing's trigger), ``gap-checked`` (paper-text
+  with the arrival-gap check below, and a pending request whose landing gap closes is
+  aborted: an ``abort`` event, back to IDLE), ``assignment`` (no state machine: at each step
+  with a conflict, :meth:`LayerSwitcher.decide` solves the MILP of
+  :mod:`uamopt.control.assignment` and starts the chosen switches at once; if HiGHS does
+  not return an optimum within the time limit an ``assignment_fallback`` event is logged
+  and this state machine, with the arrival-gap check, decides that step).
+* **Trigger** (docs/assumptions.md A19). An IDLE aircraft in a 3-D conflict with an aircraft ahead
+  (``d_if``) or behind (``d_ir``) requests a switch with probability ``p_ls`` if one
+  side is in conflict and ``min(1, 2 p_ls)`` if both are (``paper-text``, the default,
+  the paper's prose); ``paper-listing`` swaps the two (Alg. 3 as printed). The listing's
   ``p_ls = 0`` initialisation is read as a typo: the table's 0.4 is used. The draw is made
   once per step (Delta t) while in conflict.
 * **Target layer**: the adjacent flight layer (index >= ``min_target_layer``, so the ground
   is not a cruise layer by default) with the lower local traffic density, i.e. the fewer
   aircraft (flying in it or switching into it) within ``density_window_m`` of the aircraft;
   ties go to the upper layer.
-* **Arrival-gap check** (``check_arrival_gap = True``; our variant, *not* in the paper, whose
-  Alg. 3 lands without looking; default ``False``). The landing slot of a switch started
+* **Arrival-gap check** (``gap-checked`` and ``assignment``; our variants, *not* in the
+  paper, whose Alg. 3 lands without looking). The landing slot of a switch started
   now is predicted exactly from the discrete plan (duration ``T = n dt``, landing point
   ``x + (v_x + v_L) T / 2`` at speed ``v_L``) and the target layer's members are predicted
   at ``T``: aircraft flying in it at constant speed, aircraft already switching into it
@@ -48,8 +56,8 @@ State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
   the layer height, at the target speed, with zero vertical speed after ``n dt >= t_ls``).
 * **Hand-back**: when the plan is finished the aircraft joins the target layer and the CPF
   takes over (the discrete plan ends exactly at the layer, so "close to the target layer"
-  is "plan finished"). While switching the aircraft belongs to no layer for horizontal
-  adjacency (conflicts, CPF neighbours): it is vertically separated from both layers.
+  is "plan finished"). While switching the aircraft belongs to no layer for the CPF's
+  neighbours, but conflicts are judged in 3-D against everyone (:func:`uamopt.fleet.detect`).
 """
 
 from __future__ import annotations
@@ -116,6 +124,10 @@ class LayerSwitcher:
         self.speeds = np.asarray(scenario.layers.speeds_mps, dtype=float)
         self.dt = scenario.time.dt_s
         self.a_max = scenario.dynamics.a_max_mps2
+        self.policy = self.cfg.policy
+        self.rule = "listing" if self.policy == "paper-listing" else "text"
+        # gap-checked and assignment land only into a gap >= d_safe predicted at arrival
+        self.gap_check = self.policy in ("gap-checked", "assignment")
 
     # ------------------------------------------------------------------ helpers
     def _profile(self, vx: FloatA, h: FloatA, target: IntA):
@@ -125,7 +137,7 @@ class LayerSwitcher:
         """Target layer for aircraft ``idx`` (-1 when none is admissible).
 
         Paper rule: the adjacent flight layer with the lower local density (ties up).
-        With ``check_arrival_gap`` a layer is admissible only if its landing slot is free
+        With the arrival-gap check a layer is admissible only if its landing slot is free
         (:meth:`arrival_free`); the lower-density free layer is chosen, -1 if none is free.
         """
         nl = self.heights.size
@@ -141,7 +153,7 @@ class LayerSwitcher:
         xq = st.pos[idx, 0]
         n_d = count_within(np.where(ok_d, down, -5), xq, key_c, x_c, w)
         n_u = count_within(np.where(ok_u, up, -5), xq, key_c, x_c, w)
-        if self.cfg.check_arrival_gap and idx.size:
+        if self.gap_check and idx.size:
             ok_d &= self.arrival_free(st, idx, np.where(ok_d, down, -1))
             ok_u &= self.arrival_free(st, idx, np.where(ok_u, up, -1))
         return np.where(ok_u & (~ok_d | (n_u <= n_d)), up, np.where(ok_d, down, -1))
@@ -155,7 +167,8 @@ class LayerSwitcher:
         return T, st.pos[idx, 0] + 0.5 * (st.vel[idx, 0] + self.speeds[tgt]) * T
 
     def arrival_free(self, st: SimState, idx: IntA, tgt: IntA) -> BoolA:
-        """``check_arrival_gap`` rule: is the landing slot of aircraft ``idx`` in layer
+        """Arrival-gap rule (``gap-checked``, ``assignment``): is the landing slot of
+        aircraft ``idx`` in layer
         ``tgt`` free? (``False`` where ``tgt < 0``.)
 
         Aircraft i would start its switch now and land after ``T_i = n_i dt`` at
@@ -226,6 +239,56 @@ class LayerSwitcher:
         free[valid] = ok
         return free
 
+    def decide(self, st: SimState, pairs: tuple[IntA, IntA], d_safe: FloatA):
+        """The ``assignment`` MILP for the current state (:mod:`uamopt.control.assignment`);
+        returns its :class:`~uamopt.control.assignment.Decision` (nothing is applied)."""
+        from uamopt.control.assignment import remaining_conflict_time, solve_assignment
+
+        cfg, sc = self.cfg, self.sc
+        f, lead = (np.asarray(a, dtype=np.int64) for a in pairs)
+        inl = st.in_layer
+        keep = inl[f] | inl[lead]
+        f, lead = f[keep], lead[keep]
+        cand = np.unique(np.concatenate([f[inl[f]], lead[inl[lead]]]))
+        where = np.full(st.n, -1, dtype=np.int64)
+        where[cand] = np.arange(cand.size)
+        tau = remaining_conflict_time(st.pos, st.vel, f, lead, d_safe, sc.safety.vertical_min_m,
+                                      cfg.assignment_horizon_s)
+        cf, cl = where[f], where[lead]
+        both = (cf >= 0) & (cl >= 0)
+        pairs_cc = list(zip(cf[both].tolist(), cl[both].tolist(), tau[both].tolist()))
+        one = np.where(cf >= 0, cf, cl)[~both]
+        pairs_cn = list(zip(one.tolist(), tau[~both].tolist()))
+        nl = self.heights.size
+        opt_c, opt_l = [], []
+        for step in (1, -1):
+            tgt = st.layer[cand] + step
+            ok = (tgt >= cfg.min_target_layer) & (tgt <= nl - 1)
+            ok[ok] = self.arrival_free(st, cand[ok], tgt[ok])
+            opt_c.append(np.flatnonzero(ok))
+            opt_l.append(tgt[ok])
+        oc, ol = np.concatenate(opt_c), np.concatenate(opt_l)
+        ai = cand[oc]
+        if oc.size:
+            T, x_land = self.landing(st, ai, ol)
+            a_y = self._profile(st.vel[ai, 0], st.pos[ai, 1], ol).a_y
+            t_sep = np.sqrt(2.0 * sc.safety.vertical_min_m / np.abs(a_y))
+        else:
+            x_land = t_sep = np.zeros(0)
+        sw = np.flatnonzero(st.active & (st.sw_state == SWITCHING) & (st.target >= 0))
+        R = (st.sw_n[sw] - st.sw_k[sw]) * self.dt
+        e_k = st.pos[sw, 0] + st.vel[sw, 0] * R + 0.5 * st.sw_ax[sw] * R * R
+        running = list(zip(_pair_key(st.layer[sw], st.target[sw]).tolist(),
+                           np.minimum(st.pos[sw, 0], e_k).tolist(),
+                           np.maximum(st.pos[sw, 0], e_k).tolist()))
+        return solve_assignment(
+            cand=cand, options=list(zip(oc.tolist(), ol.tolist())), opt_x=st.pos[ai, 0],
+            opt_land=x_land, opt_tsep=t_sep, opt_corridor=_pair_key(st.layer[ai], ol),
+            pairs_cc=pairs_cc, pairs_cn=pairs_cn, running=running,
+            pad_m=float(d_safe_of(np.array([self.speeds.max()]), sc)[0]),
+            land_sep_m=d_safe_of(self.speeds[ol], sc), switch_cost_s=cfg.assignment_switch_cost_s,
+            time_limit_s=cfg.assignment_time_limit_s)
+
     def _competitors(self, st: SimState, q: IntA, cand: BoolA) -> IntA:
         """Number of competing requests among ``cand`` for each aircraft in ``q`` (self excluded)."""
         ci = np.flatnonzero(cand)
@@ -238,9 +301,14 @@ class LayerSwitcher:
 
     # ------------------------------------------------------------------ Alg. 3
     def update(self, st: SimState, front_c: BoolA, rear_c: BoolA, rng: np.random.Generator,
-               t_s: float) -> list[dict[str, Any]]:
-        """One step of Alg. 3 before the policy runs: triggers, back-offs, cancellations and
-        switch starts. Mutates ``st``; returns the events."""
+               t_s: float, pairs: tuple[IntA, IntA] | None = None,
+               d_safe: FloatA | None = None) -> list[dict[str, Any]]:
+        """One decision step before the policy runs; mutates ``st``; returns the events.
+
+        ``front_c`` / ``rear_c``: the 3-D conflict flags of each aircraft (a conflict with
+        an aircraft ahead / behind); ``pairs``: the conflicting (followers, leaders) and
+        ``d_safe`` the followers' horizontal requirement, both needed by ``assignment``.
+        Alg. 3 policies: triggers, back-offs, cancellations and switch starts."""
         events: list[dict[str, Any]] = []
         n = st.n
         u = rng.random(n)  # one draw per aircraft per step: the stream does not depend on the state
@@ -259,8 +327,38 @@ class LayerSwitcher:
                                    x_m=float(st.pos[i, 0]), **{k: (v[i] if isinstance(v, np.ndarray) else v)
                                                                for k, v in extra.items()}))
 
-        # 1. cancellations: a pending request whose separation is restored
+        if self.policy == "assignment":
+            if pairs is None or d_safe is None:
+                raise ValueError("the assignment policy needs the conflict pairs and d_safe")
+            if not np.any(in_conf):
+                return events
+            dec = self.decide(st, pairs, d_safe)
+            events.append(dict(t_s=t_s, step=step, type="decision", policy="assignment",
+                               n_candidates=int(dec.candidates.size),
+                               n_switch=int(np.count_nonzero(dec.target >= 0)),
+                               status=dec.status, solve_time_s=dec.solve_time_s,
+                               predicted_conflict_s=dec.predicted_conflict_s,
+                               predicted_stay_s=dec.predicted_stay_s, n_vars=dec.n_vars))
+            if dec.ok:
+                go = dec.candidates[dec.target >= 0]
+                st.target[go] = dec.target[dec.target >= 0]
+                self._start(st, go, ev)
+                return events
+            events.append(dict(t_s=t_s, step=step, type="assignment_fallback",
+                               status=dec.status, message=dec.message,
+                               solve_time_s=dec.solve_time_s))
+            # falls through: Alg. 3 (paper-text with the arrival-gap check) decides this step
+
+        # 1. cancellations: a pending request whose separation is restored, or (gap-checked)
+        #    whose predicted landing gap has closed (the request is aborted)
         old_pending = (st.sw_state == PENDING) & st.active
+        if self.gap_check and np.any(old_pending & in_conf):
+            pend = np.flatnonzero(old_pending & in_conf)
+            closed = pend[~self.arrival_free(st, pend, st.target[pend])]
+            if closed.size:
+                ev("abort", closed)
+                in_conf = in_conf.copy()
+                in_conf[closed] = False  # handled like a cancellation below
         cancel = np.flatnonzero(old_pending & ~in_conf)
         if cancel.size:
             ev("cancel", cancel)
@@ -271,7 +369,7 @@ class LayerSwitcher:
         old_pending &= in_conf
 
         # 2. triggers
-        p = trigger_probability(front_c, rear_c, cfg.p_ls, cfg.rule)
+        p = trigger_probability(front_c, rear_c, cfg.p_ls, self.rule)
         trig = np.flatnonzero((st.sw_state == IDLE) & in_conf & (u < p))
         if trig.size:
             tgt = self._choose_target(st, trig)
@@ -310,7 +408,7 @@ class LayerSwitcher:
             rdy = np.zeros(n, dtype=bool)
             rdy[ready] = True
             clash = (self._competitors(st, ready, busy) > 0) | (self._competitors(st, ready, rdy) > 0)
-            if cfg.check_arrival_gap:  # defer (back-off) a start whose landing slot is taken
+            if self.gap_check:  # defer (back-off) a start whose landing slot is taken
                 clash |= ~self.arrival_free(st, ready, st.target[ready])
             self._backoff(st, ready[clash], rng, ev)
             self._start(st, ready[~clash], ev)

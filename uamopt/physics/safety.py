@@ -44,6 +44,11 @@ __all__ = [
     "conflicts",
     "layer_of_height",
     "effective_layers",
+    "separation_requirements",
+    "conflict_pairs",
+    "pair_flags",
+    "pair_codes",
+    "nearest_distance",
 ]
 
 #: Default separation parameters (docs/assumptions.md A15).  ``B``, ``b`` in m/s^2, ``t1``, ``t2`` in s,
@@ -325,3 +330,147 @@ def effective_layers(layer: NDArray[np.int64], in_layer: NDArray[np.bool_]) -> N
     so they have no same-layer neighbours (and nobody has them as neighbour)."""
     n = layer.size
     return np.where(in_layer, layer, -1 - np.arange(n, dtype=np.int64))
+
+
+# --------------------------------------------------------------------- 3-D detector
+def separation_requirements(
+    pos_f: ArrayLike, vel_f: ArrayLike, pos_l: ArrayLike, vel_l: ArrayLike,
+    d_h_f: ArrayLike, c_vert: float, vertical_min_m: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Horizontal and vertical requirement [m] of the pairs (follower ``f``, leader ``l``).
+
+    * horizontal: ``d_h_f`` (the follower's car-following ``d^H_safe``, given);
+    * vertical: ``max(vertical_min_m, d^V_safe)`` with ``d^V_safe = c_vert ||v_f|| cos
+      gamma_fl`` (:func:`vertical_safe_distance`, the follower's speed, signed by closure).
+      The floor keeps two aircraft at one height in conflict when they are opening
+      (``cos gamma <= 0`` would make ``d^V_safe <= 0``) and is the vertical half-height of
+      the protection zone when nothing closes (docs/assumptions.md, "3-D separation").
+    """
+    dv = vertical_safe_distance(vel_f, pos_f, pos_l, vel_l, c_vert)
+    return np.asarray(d_h_f, dtype=float), np.maximum(float(vertical_min_m), dv)
+
+
+def conflict_pairs(
+    pos: ArrayLike, vel: ArrayLike, d_h: ArrayLike, *, c_vert: float, vertical_min_m: float,
+    active: ArrayLike | None = None,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Every pair of aircraft in 3-D loss of separation: ``(followers, leaders)``.
+
+    A pair (follower ``f``, leader ``l``; ``l`` ahead: ``x_l > x_f``, or ``x_l == x_f``
+    and ``l > f``) is in conflict iff
+
+        ``x_l - x_f < d_h[f]``  and  ``|h_l - h_f| < max(vertical_min_m, c_vert ||v_f|| cos gamma_fl)``
+
+    whatever their layers or switching states: an aircraft on a layer-switch manoeuvre is
+    judged against the traffic of both layers (and everyone else) throughout. Not only
+    adjacent aircraft: every pair inside the follower's protection zone counts.
+
+    Neighbour search without all-pairs: heights are cut into bands as tall as the largest
+    possible vertical requirement ``W``, so a conflicting pair lies in the same or an
+    adjacent band; one sort on ``(band, x)`` and ``searchsorted`` windows
+    ``[x_f, x_f + d_h[f])`` in the three bands give the candidates. Cost
+    ``O(N log N + candidates)``.
+
+    Parameters
+    ----------
+    pos, vel : ``[N, 2]`` positions ``(x, h)`` [m] and velocities [m/s].
+    d_h : ``[N]`` horizontal requirement of each aircraft as a follower [m].
+    c_vert : ``c^vert_safe`` [s]; vertical_min_m : floor of the vertical requirement [m] (> 0).
+    active : ``[N]`` bool; inactive aircraft take no part (default: all active).
+
+    Returns
+    -------
+    f, l : int arrays ``[P]``, sorted by ``(f, l)``.
+    """
+    p = np.asarray(pos, dtype=float)
+    v = np.asarray(vel, dtype=float)
+    n = p.shape[0]
+    dh = np.broadcast_to(np.asarray(d_h, dtype=float), (n,))
+    act = np.ones(n, bool) if active is None else np.asarray(active, dtype=bool)
+    c_vert = _finite_scalar("c_vert", c_vert)
+    vmin = _finite_scalar("vertical_min_m", vertical_min_m)
+    if vmin <= 0.0:
+        raise ValueError(f"vertical_min_m must be > 0 m, got {vmin}")
+    empty = np.zeros(0, dtype=np.int64)
+    idx = np.flatnonzero(act & (dh > 0.0))
+    cand_all = np.flatnonzero(act)
+    if idx.size == 0 or cand_all.size < 2:
+        return empty, empty.copy()
+    speed = np.linalg.norm(v[cand_all], axis=1)
+    W = max(vmin, c_vert * float(speed.max())) * (1.0 + 1e-9) + 1e-9  # band height >= any d_V
+    x, h = p[:, 0], p[:, 1]
+    band = np.floor(h / W).astype(np.int64)
+    xa = x[cand_all]
+    x0 = float(xa.min())
+    span = float(xa.max()) - x0
+    off = span + 2.0 * float(dh[idx].max()) + 1.0  # composite key: band * off + (x - x0)
+    b0 = int(band[cand_all].min()) - 2
+    key = (band[cand_all] - b0) * off + (xa - x0)
+    order = np.argsort(key, kind="stable")
+    ks, js = key[order], cand_all[order]
+    tol = 1e-9 * (off * (int(band[cand_all].max()) - b0 + 2))  # composite round-off
+    fs, ls = [], []
+    for o in (-1, 0, 1):
+        q = (band[idx] + o - b0) * off + (x[idx] - x0)
+        lo = np.searchsorted(ks, q - tol, side="left")
+        hi = np.searchsorted(ks, q + dh[idx] + tol, side="right")
+        cnt = hi - lo
+        tot = int(cnt.sum())
+        if tot == 0:
+            continue
+        r = np.repeat(np.arange(idx.size), cnt)
+        pos_in = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
+        fi, lj = idx[r], js[pos_in]
+        dx = x[lj] - x[fi]
+        ahead = (dx > 0.0) | ((dx == 0.0) & (lj > fi))
+        keep = ahead & (dx < dh[fi])
+        fs.append(fi[keep])
+        ls.append(lj[keep])
+    if not fs:
+        return empty, empty.copy()
+    f = np.concatenate(fs)
+    lead = np.concatenate(ls)
+    _, dv = separation_requirements(p[f], v[f], p[lead], v[lead], dh[f], c_vert, vmin)
+    keep = np.abs(h[lead] - h[f]) < dv
+    f, lead = f[keep], lead[keep]
+    o = np.lexsort((lead, f))
+    return f[o].astype(np.int64), lead[o].astype(np.int64)
+
+
+def pair_flags(n: int, f: ArrayLike, lead: ArrayLike) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Per-aircraft ``(front, rear)`` flags of conflict pairs: ``front[i]``: ``i`` is the
+    follower of some conflicting pair (a conflict ahead), ``rear[i]``: the leader of one."""
+    front = np.zeros(n, dtype=bool)
+    rear = np.zeros(n, dtype=bool)
+    front[np.asarray(f, dtype=np.int64)] = True
+    rear[np.asarray(lead, dtype=np.int64)] = True
+    return front, rear
+
+
+def pair_codes(f, lead, n: int) -> NDArray[np.int64]:
+    """Unordered pair codes ``min(f, l) * N + max(f, l)``, sorted and unique: a pair keeps
+    its code (and its episode) when one aircraft overtakes the other."""
+    f = np.asarray(f, dtype=np.int64)
+    lead = np.asarray(lead, dtype=np.int64)
+    return np.unique(np.minimum(f, lead) * n + np.maximum(f, lead))
+
+
+def nearest_distance(pos: ArrayLike, active: ArrayLike | None = None,
+                     among: ArrayLike | None = None) -> float:
+    """Smallest Euclidean distance [m] between two active aircraft (``inf`` if < 2).
+
+    With ``among`` (bool ``[N]``), only pairs with at least one aircraft of ``among``.
+    Nearest neighbours from a k-d tree (:class:`scipy.spatial.cKDTree`), no all-pairs."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(pos, dtype=float)
+    act = np.ones(p.shape[0], bool) if active is None else np.asarray(active, dtype=bool)
+    pa = p[act]
+    if pa.shape[0] < 2:
+        return float("inf")
+    tree = cKDTree(pa)
+    q = pa if among is None else p[act & np.asarray(among, dtype=bool)]
+    if q.shape[0] == 0:
+        return float("inf")
+    d, _ = tree.query(q, k=2)
+    return float(d[:, 1].min())

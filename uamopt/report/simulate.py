@@ -186,7 +186,8 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
 
     table = _trajectory_table(log, field_weights(scenario))
     int_cols = {"aircraft", "layer", "sw_state", "target", "server"}
-    fmt = ["%d" if c in int_cols else "%.9g" for c in _CSV_COLS]
+    exact = {"x_m", "h_m", "vx_mps", "vy_mps", "d_safe_m"}  # round-trip: conflicts recompute
+    fmt = ["%d" if c in int_cols else "%.17g" if c in exact else "%.9g" for c in _CSV_COLS]
     files.append(atomic_write(out / "trajectories.csv", lambda p: np.savetxt(
         p, table, delimiter=",", header=",".join(_CSV_COLS), comments="", fmt=fmt)))
     files.append(atomic_write_text(out / "events.jsonl", "".join(
@@ -210,6 +211,7 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
                     wall_time_s=wall, real_time_factor=sim_s / wall if wall > 0 else None,
                     planner_solve_time_s=float(sum(s["solve_time_s"] for s in log.slots)),
                     qp_fallbacks=getattr(sim.policy, "n_fallbacks", None))
+    m["conflict_rule"] = dict(c_vert_s=log.c_vert_s, vertical_min_m=log.vertical_min_m)
     title = f"{scenario.name}, {policy}, {planner}, switching {'on' if switching else 'off'}"
     files.extend(_figures(log, scenario, out, title))
     if animate:

@@ -35,7 +35,8 @@ class SimLog:
     goal : ``[T, N, 2]`` goal of the goal field [m] (NaN: none).
     rate_bps : ``[T, N]`` data rate of each high-layer aircraft from the BS via its RIS
         [bit/s] (NaN for the other aircraft).
-    events : conflicts (``conflict_start``/``conflict_end``), ``request``,
+    events : conflicts (``conflict_start``/``conflict_end``, and ``conflict_open_at_end``
+        at the last sample for the episodes still open), ``request``,
         ``request_blocked``, ``backoff``, ``cancel``, ``start``, ``complete``, ``exit``,
         ``planner_failure``; dicts with ``t_s``, ``step``, ``type``, ``aircraft`` ...
     slots : per large slot: ``t_s``, ``step``, ``n_pairs``, ``status`` counts,
@@ -61,9 +62,14 @@ class SimLog:
     events: list[dict[str, Any]] = field(default_factory=list)
     slots: list[dict[str, Any]] = field(default_factory=list)
     n_written: int = 0
+    # the 3-D conflict rule's vertical parameters (scenario.safety), so that the log alone
+    # reproduces the simulator's conflicts (uamopt.sim.metrics)
+    c_vert_s: float = 1.0
+    vertical_min_m: float = 30.0
 
     @classmethod
-    def allocate(cls, n_steps: int, n: int, dt_s: float) -> SimLog:
+    def allocate(cls, n_steps: int, n: int, dt_s: float, *, c_vert_s: float = 1.0,
+                 vertical_min_m: float = 30.0) -> SimLog:
         t = n_steps + 1
 
         def f(*shape: int) -> FloatA:
@@ -75,7 +81,8 @@ class SimLog:
         return cls(dt_s=dt_s, t_s=np.arange(t) * dt_s, pos=f(n, 2), vel=f(n, 2), accel=f(n, 2),
                    force=f(n, 2), force_goal=f(n, 2), fields=f(n, 5), layer=i(n),
                    sw_state=i(n), target=i(n), server=i(n), active=np.zeros((t, n), bool),
-                   d_safe=f(n), goal=f(n, 2), rate_bps=f(n))
+                   d_safe=f(n), goal=f(n, 2), rate_bps=f(n), c_vert_s=float(c_vert_s),
+                   vertical_min_m=float(vertical_min_m))
 
     def record(self, k: int, st, fields, force: FloatA, accel: FloatA, rate: FloatA,
                d_safe: FloatA) -> None:

@@ -5,29 +5,33 @@ All functions take plain arrays (so a synthetic trace can be checked by hand) or
 
 Definitions (docs/simulator.md, "Metrics")
 ------------------------------------------
-* **Adjacent pair.** At sample ``k`` the aircraft flying in a layer (active, not on a
-  switch profile) are sorted per layer; each aircraft and the one directly ahead of it
-  form an adjacent pair (follower ``f``, leader ``l``).
-* **Conflict** (paper): an adjacent pair with gap ``x_l - x_f < d_safe(f)`` (the follower's
-  car-following separation at its own speed). A conflict *episode* is a maximal run of
-  consecutive samples in which the same (follower, leader) pair is in conflict; it counts
-  once, however long it lasts. Its duration is ``(number of samples) * dt`` (each sample
-  stands for one step). An episode still open at the end of the trace is counted with the
-  duration observed so far (censored; ``n_open`` reports how many).
+* **Conflict** (3-D, docs/assumptions.md "3-D separation"): a pair of active aircraft
+  (follower ``f`` behind leader ``l``) with ``x_l - x_f < d_safe(f)`` (the follower's
+  car-following separation at its own speed) and ``|h_l - h_f| < max(vertical_min_m,
+  c_vert ||v_f|| cos gamma)``, whatever their layers or switching states
+  (:func:`uamopt.fleet.detect`, the simulator's own rule). A conflict *episode* is a
+  maximal run of consecutive samples in which the same (follower, leader) pair is in
+  conflict; it counts once, however long it lasts. Its duration is ``(number of samples)
+  * dt`` (each sample stands for one step). An episode still open at the end of the trace
+  is counted with the duration observed so far (censored; ``n_open`` reports how many).
 * **Intrusion with threshold t_dur** (paper): a conflict episode whose duration exceeds
   ``t_dur`` (strictly).
 * **IPR(t_dur)** (paper eq.): ``(n_cfl - n_int(t_dur)) / n_cfl``; 1 when there is no conflict
   (nothing to prevent). Non-decreasing in ``t_dur`` and 1 for ``t_dur >=`` the longest
   episode: ``t_restore_max_s`` is the smallest ``t_dur`` with IPR = 1 (the paper's
   ``t_dur(IPR=1)``).
-* **Sunil-style IPR** (Sunil et al., look-ahead ``t_la``): a *predicted conflict* is an
-  adjacent pair whose constant-velocity extrapolation loses separation within ``t_la``,
-  ``min_{0<=tau<=t_la} (gap + (v_l - v_f) tau) < d_safe(f)``; episodes as above. An
-  *intrusion* is a predicted-conflict episode during which the separation was actually
-  lost (gap < d_safe). ``IPR_sunil = (n_cfl - n_int) / n_cfl`` = the share of predicted
+* **Sunil-style IPR** (Sunil et al., look-ahead ``t_la``): a *predicted conflict* is a
+  pair whose constant-velocity extrapolation is in 3-D conflict at some
+  ``tau in {0, 0.5, ..., t_la}`` s (the requirement of the current speeds); episodes as
+  above. An *intrusion* is a predicted-conflict episode during which the pair was in
+  conflict (tau = 0). ``IPR_sunil = (n_cfl - n_int) / n_cfl`` = the share of predicted
   conflicts resolved before they became losses of separation.
-* **Minimum separation**: the smallest adjacent same-layer gap over the trace [m] (and the
-  smallest ratio gap / d_safe).
+* **Minimum separation**: ``min_separation_m`` the smallest adjacent same-layer gap over
+  the trace [m] (and the smallest ratio gap / d_safe) of aircraft flying in a layer;
+  ``min_separation_3d_m`` the smallest Euclidean distance between any two active
+  aircraft; ``min_separation_3d_switching_m`` the same over pairs with at least one
+  aircraft on a switch manoeuvre (None without switches).
+* **Total conflict time**: the sum of the episodes' durations [s] (pair-seconds).
 * **Layer switches**: completed switches (``complete`` events); also started ones.
 * **Time to restore separation**: the conflict episodes' durations (mean, median, max).
 * **Comfort** (:func:`comfort`), separately for in-layer flight from ``t >= 2 s`` (the
@@ -53,16 +57,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uamopt.fleet import SWITCHING
-from uamopt.physics.safety import effective_layers, layer_neighbours
+from uamopt.physics.safety import (
+    conflict_pairs,
+    effective_layers,
+    layer_neighbours,
+    nearest_distance,
+    pair_codes,
+)
 
 __all__ = [
     "adjacent_pairs",
-    "conflict_mask",
+    "trace_conflicts",
     "episodes",
     "ipr",
     "ipr_curve",
     "sunil_ipr",
     "min_separation",
+    "min_separation_3d",
     "summary",
     "DEFAULT_T_DUR",
     "comfort",
@@ -87,20 +98,6 @@ def adjacent_pairs(x: FloatA, key: NDArray[np.int64]) -> tuple[NDArray[np.int64]
     front, _ = layer_neighbours(x, key)
     f = np.flatnonzero(front >= 0)
     return f, front[f]
-
-
-def conflict_mask(x: FloatA, vx: FloatA, layer, in_layer, d_safe: FloatA,
-                  look_ahead_s: float = 0.0) -> tuple[NDArray[np.int64], NDArray[np.bool_], FloatA]:
-    """At one sample: (pair codes ``f * N + l``, conflict flags, gaps [m]).
-
-    ``look_ahead_s = 0``: the paper's conflict (gap < d_safe(f)); ``> 0``: predicted loss of
-    separation within the look-ahead (constant velocities)."""
-    n = x.size
-    f, lead = adjacent_pairs(x, effective_layers(np.asarray(layer), np.asarray(in_layer, bool)))
-    gap = x[lead] - x[f]
-    closing = np.minimum(vx[lead] - vx[f], 0.0)
-    pred = gap + closing * look_ahead_s
-    return f * n + lead, pred < d_safe[f], gap
 
 
 def episodes(codes_per_sample: list[NDArray[np.int64]], dt_s: float) -> list[dict[str, Any]]:
@@ -145,21 +142,36 @@ def ipr_curve(durations_s, t_durs=DEFAULT_T_DUR) -> dict[float, float]:
     return {round(float(t), 9): ipr(durations_s, t) for t in t_durs}
 
 
-def _trace_codes(x, vx, layer, in_layer, d_safe, look_ahead_s=0.0):
-    codes, loss = [], []
-    for k in range(x.shape[0]):
-        c, flag, gap = conflict_mask(x[k], vx[k], layer[k], in_layer[k], d_safe[k], look_ahead_s)
-        codes.append(c[flag])
-        if look_ahead_s > 0:
-            ds = d_safe[k][c // x.shape[1]]
-            loss.append(set((c[flag & (gap < ds)]).tolist()))
-    return codes, loss
+def trace_conflicts(pos, vel, active, d_safe, *, c_vert_s: float, vertical_min_m: float,
+                    look_ahead_s: float = 0.0, tau_step_s: float = 0.5) -> list[NDArray[np.int64]]:
+    """Pair codes (:func:`pair_codes`) in 3-D conflict at each sample of a trace ``[T, N, ...]``.
+
+    ``look_ahead_s > 0``: predicted conflicts, the union over ``tau`` in ``{0, tau_step_s,
+    ..., look_ahead_s}`` of the conflicts of the positions ``pos + vel * tau``."""
+    pos = np.asarray(pos, dtype=float)
+    vel = np.asarray(vel, dtype=float)
+    n = pos.shape[1]
+    taus = [0.0] if look_ahead_s <= 0 else list(np.arange(0.0, look_ahead_s + 1e-9, tau_step_s))
+    out = []
+    for k in range(pos.shape[0]):
+        act = np.asarray(active[k], dtype=bool)
+        p, v = np.nan_to_num(pos[k]), np.nan_to_num(vel[k])
+        ds = np.nan_to_num(np.asarray(d_safe[k], dtype=float))
+        codes = []
+        for tau in taus:
+            f, lead = conflict_pairs(p + v * tau, v, ds, c_vert=c_vert_s,
+                                     vertical_min_m=vertical_min_m, active=act)
+            codes.append(pair_codes(f, lead, n))
+        out.append(np.unique(np.concatenate(codes)))
+    return out
 
 
-def sunil_ipr(x, vx, layer, in_layer, d_safe, dt_s: float, look_ahead_s: float) -> dict[str, Any]:
-    """Sunil-style IPR over a trace ``[T, N]`` arrays (see module docstring)."""
-    codes, loss = _trace_codes(x, vx, layer, in_layer, d_safe, look_ahead_s)
-    eps = episodes(codes, dt_s)
+def sunil_ipr(codes_now: list[NDArray[np.int64]], codes_pred: list[NDArray[np.int64]],
+              dt_s: float, look_ahead_s: float) -> dict[str, Any]:
+    """Sunil-style IPR from the per-sample conflict codes and predicted-conflict codes
+    (:func:`trace_conflicts` with and without look-ahead; see module docstring)."""
+    eps = episodes(codes_pred, dt_s)
+    loss = [set(c.tolist()) for c in codes_now]
     n_int = 0
     for e in eps:
         ks = range(e["start"], e["start"] + e["n_samples"])
@@ -247,36 +259,63 @@ def rate_gain(with_planner: float | None, without: float | None) -> float | None
     return float(with_planner / without - 1.0)
 
 
+def min_separation_3d(pos, active, switching) -> tuple[float, float]:
+    """(smallest Euclidean distance between active aircraft [m], the same over pairs with
+    a switching aircraft [m]) over a trace ``[T, N, 2]``; ``inf`` where there is none."""
+    d_all, d_sw = np.inf, np.inf
+    for k in range(pos.shape[0]):
+        act = np.asarray(active[k], dtype=bool)
+        d_all = min(d_all, nearest_distance(pos[k], act))
+        sw = act & np.asarray(switching[k], dtype=bool)
+        if np.any(sw):
+            d_sw = min(d_sw, nearest_distance(pos[k], act, among=sw))
+    return d_all, d_sw
+
+
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if np.isfinite(v) else None
+
+
 def summary(log, *, t_durs=DEFAULT_T_DUR, look_ahead_s: float = 3.0,
             a_max: float | None = None) -> dict[str, Any]:
-    """All metrics of a :class:`~uamopt.sim.logs.SimLog` (recomputed from the trace)."""
-    x, vx = log.pos[..., 0], log.vel[..., 0]
-    in_layer = log.active & (log.sw_state != SWITCHING)
-    codes, _ = _trace_codes(x, vx, log.layer, in_layer, log.d_safe)
+    """All metrics of a :class:`~uamopt.sim.logs.SimLog` (recomputed from the trace with
+    the simulator's 3-D rule, parameters from ``log.c_vert_s`` / ``log.vertical_min_m``)."""
+    x = log.pos[..., 0]
+    switching = log.active & (log.sw_state == SWITCHING)
+    in_layer = log.active & ~switching
+    kw = dict(c_vert_s=log.c_vert_s, vertical_min_m=log.vertical_min_m)
+    codes = trace_conflicts(log.pos, log.vel, log.active, log.d_safe, **kw)
     eps = episodes(codes, log.dt_s)
     dur = [e["duration_s"] for e in eps]
     g_min, r_min = min_separation(x, log.layer, in_layer, log.d_safe)
+    d3, d3_sw = min_separation_3d(log.pos, log.active, switching)
     n_sw = sum(1 for e in log.events if e["type"] == "complete")
     n_start = sum(1 for e in log.events if e["type"] == "start")
     curve = ipr_curve(dur, t_durs)
     full = [float(t) for t, v in curve.items() if v >= 1.0]
+    pred = trace_conflicts(log.pos, log.vel, log.active, log.d_safe, look_ahead_s=look_ahead_s,
+                           **kw)
     return dict(
         ipr=curve,
         n_conflicts=len(eps),
         n_conflicts_open_at_end=sum(1 for e in eps if e["open"]),
         t_dur_ipr1_s=max(dur) if dur else 0.0,
         t_dur_ipr1_grid_s=min(full) if full else None,
+        total_conflict_time_s=float(np.sum(dur)) if dur else 0.0,
         time_to_restore_s=dict(mean=float(np.mean(dur)) if dur else 0.0,
                                median=float(np.median(dur)) if dur else 0.0,
                                max=float(np.max(dur)) if dur else 0.0),
-        min_separation_m=None if not np.isfinite(g_min) else g_min,
-        min_separation_ratio=None if not np.isfinite(r_min) else r_min,
+        min_separation_m=_finite_or_none(g_min),
+        min_separation_ratio=_finite_or_none(r_min),
+        min_separation_3d_m=_finite_or_none(d3),
+        min_separation_3d_switching_m=_finite_or_none(d3_sw),
         n_layer_switches=n_sw,
         n_layer_switches_started=n_start,
         n_requests=sum(1 for e in log.events if e["type"] == "request"),
         n_backoffs=sum(1 for e in log.events if e["type"] == "backoff"),
         n_cancellations=sum(1 for e in log.events if e["type"] == "cancel"),
-        ipr_sunil=sunil_ipr(x, vx, log.layer, in_layer, log.d_safe, log.dt_s, look_ahead_s),
+        n_assignment_fallbacks=sum(1 for e in log.events if e["type"] == "assignment_fallback"),
+        ipr_sunil=sunil_ipr(codes, pred, log.dt_s, look_ahead_s),
         planner_failures=sum(1 for e in log.events if e["type"] == "planner_failure"),
         max_speed_mps=float(np.nanmax(np.linalg.norm(log.vel, axis=-1))),
         max_accel_mps2=float(np.nanmax(np.linalg.norm(log.accel, axis=-1))),

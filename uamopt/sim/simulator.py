@@ -4,8 +4,11 @@ Per small step ``k`` (``t_k = k dt``), for the whole fleet at once:
 
 1. every ``chi`` steps (large time scale): RIS assignment and P4 goals
    (:class:`uamopt.control.planner.Planner`);
-2. same-layer conflicts of the aircraft flying in a layer (gap < d_safe of the follower;
-   episodes logged as ``conflict_start`` / ``conflict_end`` events);
+2. 3-D conflicts of the state about to be logged (:func:`uamopt.fleet.detect`: gap
+   < d_safe of the follower horizontally and inside the vertical requirement, whatever
+   the layers or switching states; episodes logged as ``conflict_start`` /
+   ``conflict_end`` events). The metrics recompute the same rule from the logged
+   sample, so events and metrics agree by construction;
 3. Alg. 3 (:class:`uamopt.control.layer_switch.LayerSwitcher`): triggers, back-offs,
    cancellations, switch starts;
 4. the policy (``gradient`` or ``qp``) returns accelerations for every aircraft not on a
@@ -34,10 +37,10 @@ from uamopt.control.cpf_gradient import (
 from uamopt.control.layer_switch import LayerSwitcher
 from uamopt.control.planner import Planner
 from uamopt.errors import InputError
-from uamopt.fleet import IDLE, SWITCHING, SimState, initial_state
+from uamopt.fleet import IDLE, SWITCHING, SimState, detect, initial_state
 from uamopt.params import d_safe_of
 from uamopt.physics.kinematics import double_integrator_step
-from uamopt.physics.safety import conflicts, effective_layers, layer_neighbours
+from uamopt.physics.safety import pair_codes, pair_flags
 from uamopt.sim.logs import SimLog
 
 __all__ = ["SimulationError", "Simulator", "simulate"]
@@ -90,9 +93,11 @@ class Simulator:
         self.switcher = LayerSwitcher(scenario, enabled=switching)
         self.dt = scenario.time.dt_s
         self.n_steps = scenario.time.n_steps
-        self.log = SimLog.allocate(self.n_steps, self.state.n, self.dt)
+        self.log = SimLog.allocate(self.n_steps, self.state.n, self.dt,
+                                   c_vert_s=scenario.safety.c_vert_s,
+                                   vertical_min_m=scenario.safety.vertical_min_m)
         self._open: np.ndarray = np.zeros(0, dtype=np.int64)  # open conflict pair codes
-        self._open_start: dict[int, int] = {}
+        self._open_start: dict[int, tuple[int, int, int]] = {}  # code -> (step, f, l)
 
     def _check_layers(self) -> None:
         """The airborne RIS needs a carrier in the low layer and someone to serve above."""
@@ -111,29 +116,39 @@ class Simulator:
 
     # ------------------------------------------------------------- conflicts
     def _conflicts(self, st: SimState, ds: np.ndarray, t_s: float):
-        key = effective_layers(st.layer, st.in_layer)
-        fc, rc = conflicts(st.pos[:, 0], key, ds)
-        f = np.flatnonzero(fc)
-        if f.size:  # the leaders of the pairs (a second sort only in a step with conflicts)
-            codes = f * st.n + layer_neighbours(st.pos[:, 0], key)[0][f]
-        else:
-            codes = f
+        """3-D conflicts of the current state; logs episode starts / ends; returns the
+        conflicting (followers, leaders)."""
+        f, lead = detect(st.pos, st.vel, st.active, ds, self.sc)
+        codes = pair_codes(f, lead, st.n)  # unordered: an overtaking keeps its episode
         new = np.setdiff1d(codes, self._open)
         gone = np.setdiff1d(self._open, codes)
         ev = self.log.events
+        if new.size:  # code -> (follower, leader) of this sample
+            raw = np.minimum(f, lead) * st.n + np.maximum(f, lead)
+            who = dict(zip(raw.tolist(), zip(f.tolist(), lead.tolist())))
         for c in new:
-            i, j = divmod(int(c), st.n)
-            self._open_start[int(c)] = st.step
+            i, j = who[int(c)]
+            self._open_start[int(c)] = (st.step, i, j)
             ev.append(dict(t_s=t_s, step=st.step, type="conflict_start", aircraft=i, leader=j,
-                           layer=int(st.layer[i]), gap_m=float(st.pos[j, 0] - st.pos[i, 0]),
-                           d_safe_m=float(ds[i])))
+                           layer=int(st.layer[i]), leader_layer=int(st.layer[j]),
+                           gap_m=float(st.pos[j, 0] - st.pos[i, 0]),
+                           dh_m=float(st.pos[j, 1] - st.pos[i, 1]), d_safe_m=float(ds[i]),
+                           switching=bool(st.sw_state[i] == SWITCHING
+                                          or st.sw_state[j] == SWITCHING)))
         for c in gone:
-            i, j = divmod(int(c), st.n)
-            k0 = self._open_start.pop(int(c))
+            k0, i, j = self._open_start.pop(int(c))
             ev.append(dict(t_s=t_s, step=st.step, type="conflict_end", aircraft=i, leader=j,
                            layer=int(st.layer[i]), duration_s=(st.step - k0) * self.dt))
         self._open = codes
-        return fc, rc
+        return f, lead
+
+    def _close_open(self, t_s: float) -> None:
+        """Episodes still open at the last sample: censored, duration = samples observed."""
+        for c in self._open:
+            k0, i, j = self._open_start[int(c)]
+            self.log.events.append(dict(t_s=t_s, step=self.state.step,
+                                        type="conflict_open_at_end", aircraft=i, leader=j,
+                                        duration_s=(self.state.step + 1 - k0) * self.dt))
 
     def goal_now(self, st: SimState, t: float):
         """(goal [N, 2], reference or None) for the goal field at time ``t``: the fixed
@@ -167,9 +182,10 @@ class Simulator:
                 log.slots.append(rec)
                 log.events.extend(evs)
             ds = d_safe_of(st.vel[:, 0], sc)
-            fc, rc = self._conflicts(st, ds, t)
+            f, lead = self._conflicts(st, ds, t)
             if not last:
-                log.events.extend(self.switcher.update(st, fc, rc, self.rng, t))
+                fc, rc = pair_flags(st.n, f, lead)
+                log.events.extend(self.switcher.update(st, fc, rc, self.rng, t, (f, lead), ds))
             goal, ref = self.goal_now(st, t)
             fields = evaluate_fields(st.pos, st.vel, st.layer, st.in_layer, goal, sc, ds,
                                      reference=ref)
@@ -190,6 +206,7 @@ class Simulator:
             if progress is not None:
                 progress(k, self.n_steps)
             if last:
+                self._close_open(t)
                 break
             act = st.active
             p_new, v_new = double_integrator_step(st.pos[act], st.vel[act], a[act], dt)
@@ -208,8 +225,6 @@ class Simulator:
             st.active[gone] = False
             st.sw_state[gone] = IDLE
             st.goal[gone] = np.nan
-        # conflicts still open at the end get no conflict_end event (censored; the metrics
-        # recompute the episodes from the trace)
         return log
 
 
