@@ -211,15 +211,20 @@ def test_arrival_gap_counts_aircraft_switching_into_the_layer() -> None:
     assert not sw.arrival_free(st, np.array([1]), np.array([2]))[0]
 
 
-def test_arrival_gap_defers_start_by_backoff() -> None:
+def test_gap_checked_aborts_a_request_whose_gap_closed() -> None:
     sc, st, sw = _landing_setup(True, 30.0)
-    st.sw_state[1], st.target[1], st.backoff[1] = PENDING, 2, 1  # ready this step
+    st.sw_state[1], st.target[1], st.backoff[1] = PENDING, 2, 3  # pending, slot now taken
     fc = np.zeros(st.n, bool)
     fc[1] = True
-    w = int(st.window[1])
     ev = sw.update(st, fc, np.zeros(st.n, bool), np.random.default_rng(0), 0.0)
-    assert [e["type"] for e in ev] == ["backoff"]
-    assert st.sw_state[1] == PENDING and st.window[1] == 2 * w
+    # aborted, back to IDLE; still in conflict it draws again (p_ls = 1), finds no free slot
+    assert [e["type"] for e in ev] == ["abort", "request_blocked"]
+    assert st.sw_state[1] == IDLE and st.target[1] == -1
+    # the same request with the slot free counts down and starts when ready
+    sc, st, sw = _landing_setup(True, 500.0)
+    st.sw_state[1], st.target[1], st.backoff[1] = PENDING, 2, 1
+    ev = sw.update(st, fc, np.zeros(st.n, bool), np.random.default_rng(0), 0.0)
+    assert [e["type"] for e in ev] == ["start"] and st.sw_state[1] == SWITCHING
 
 
 def test_arrival_free_matches_bruteforce() -> None:

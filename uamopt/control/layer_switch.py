@@ -357,8 +357,11 @@ class LayerSwitcher:
             closed = pend[~self.arrival_free(st, pend, st.target[pend])]
             if closed.size:
                 ev("abort", closed)
-                in_conf = in_conf.copy()
-                in_conf[closed] = False  # handled like a cancellation below
+                st.sw_state[closed] = IDLE
+                st.target[closed] = -1
+                st.window[closed] = w0
+                st.req_step[closed] = -1
+                old_pending[closed] = False
         cancel = np.flatnonzero(old_pending & ~in_conf)
         if cancel.size:
             ev("cancel", cancel)
