@@ -1,13 +1,15 @@
-"""The assignment MILP against exhaustive enumeration, and the policy in the loop."""
+"""The assignment MILP against exhaustive enumeration, its prediction against hand
+stepping, and the policy in the loop."""
 
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
 
-from uamopt.control.assignment import remaining_conflict_time, solve_assignment
+from uamopt.control.assignment import predict, solve_assignment
 from uamopt.scenario import Scenario
 from uamopt.sim import Simulator
 
@@ -16,25 +18,24 @@ def _instance(rng, C=5):
     options = [(c, L) for c in range(C) for L in (1, 2) if rng.random() < 0.6]
     n_opt = len(options)
     opt_x = rng.uniform(0, 600, n_opt)
-    opt_land = opt_x + rng.uniform(200, 500, n_opt)
-    corridor = rng.integers(0, 2, n_opt)
     pairs_cc = [(i, j, float(rng.uniform(0, 10))) for i, j in itertools.combinations(range(C), 2)
                 if rng.random() < 0.4]
-    pairs_cn = [(int(rng.integers(C)), float(rng.uniform(0, 10))) for _ in range(2)]
-    running = [(0, 2000.0, 2300.0)] if rng.random() < 0.5 else []
-    return dict(cand=np.arange(C) + 10, options=options, opt_x=opt_x, opt_land=opt_land,
-                opt_tsep=rng.uniform(1, 5, n_opt), opt_corridor=corridor, pairs_cc=pairs_cc,
-                pairs_cn=pairs_cn, running=running, pad_m=float(rng.uniform(0, 300)),
-                land_sep_m=rng.uniform(50, 150, n_opt), switch_cost_s=float(rng.uniform(0, 2)),
-                time_limit_s=5.0)
+    return dict(n_cand=C, cand=np.arange(C) + 10, opt_c=np.array([c for c, _ in options]),
+                opt_l=np.array([L for _, L in options]), opt_x=opt_x,
+                opt_land=opt_x + rng.uniform(200, 500, n_opt),
+                opt_corridor=rng.integers(0, 2, n_opt), opt_cost=rng.uniform(0, 8, n_opt),
+                stay_cost=rng.uniform(0, 8, C), pairs_cc=pairs_cc,
+                running=[(0, 2000.0, 2300.0)] if rng.random() < 0.5 else [],
+                pad_m=float(rng.uniform(0, 300)), land_sep_m=rng.uniform(50, 150, n_opt),
+                switch_cost_s=float(rng.uniform(0, 2)), time_limit_s=5.0)
 
 
 def _enumerate(kw):
     """Every choice (stay or one option per candidate), checked against the constraints
     written out separately; the cost of the module docstring."""
-    C = kw["cand"].size
-    opts = kw["options"]
-    per = [[None] + [o for o, (c, _) in enumerate(opts) if c == k] for k in range(C)]
+    C = kw["n_cand"]
+    oc, ol = kw["opt_c"], kw["opt_l"]
+    per = [[None] + [o for o in range(oc.size) if oc[o] == k] for k in range(C)]
     lo = np.minimum(kw["opt_x"], kw["opt_land"]) - kw["pad_m"]
     hi = np.maximum(kw["opt_x"], kw["opt_land"]) + kw["pad_m"]
     best = np.inf
@@ -44,7 +45,7 @@ def _enumerate(kw):
         for a, b in itertools.combinations(on, 2):
             if kw["opt_corridor"][a] == kw["opt_corridor"][b] and lo[a] < hi[b] and lo[b] < hi[a]:
                 ok = False
-            if opts[a][1] == opts[b][1] and abs(kw["opt_land"][a] - kw["opt_land"][b]) < max(
+            if ol[a] == ol[b] and abs(kw["opt_land"][a] - kw["opt_land"][b]) < max(
                     kw["land_sep_m"][a], kw["land_sep_m"][b]):
                 ok = False
         for o in on:
@@ -53,18 +54,9 @@ def _enumerate(kw):
                     ok = False
         if not ok:
             continue
-        cost = kw["switch_cost_s"] * len(on)
-        for i, j, tau in kw["pairs_cc"]:
-            oi, oj = choice[i], choice[j]
-            if oi is None and oj is None:
-                cost += tau
-            elif oi is not None and oj is not None:
-                cost += min(tau, kw["opt_tsep"][oi]) + min(tau, kw["opt_tsep"][oj])
-            else:
-                o = oi if oi is not None else oj
-                cost += min(tau, kw["opt_tsep"][o])
-        for i, tau in kw["pairs_cn"]:
-            cost += tau if choice[i] is None else min(tau, kw["opt_tsep"][choice[i]])
+        cost = sum(kw["opt_cost"][o] + kw["switch_cost_s"] for o in on)
+        cost += sum(kw["stay_cost"][c] for c in range(C) if choice[c] is None)
+        cost += sum(tau for i, j, tau in kw["pairs_cc"] if choice[i] is None and choice[j] is None)
         best = min(best, cost)
     return best
 
@@ -78,13 +70,62 @@ def test_milp_matches_enumeration(seed):
     assert d.predicted_conflict_s + kw["switch_cost_s"] * n_sw == pytest.approx(_enumerate(kw))
 
 
-def test_remaining_conflict_time_closed_form():
-    pos = np.array([[0.0, 100.0], [40.0, 100.0], [500.0, 100.0], [510.0, 110.0]])
-    vel = np.array([[45.0, 0.0], [50.0, 0.0], [45.0, 0.0], [45.0, 4.0]])
-    t = remaining_conflict_time(pos, vel, np.array([0, 2]), np.array([1, 3]),
-                                np.full(4, 72.0), 30.0, 10.0)
-    # pair 0-1 opens at 5 m/s: (72 - 40) / 5 = 6.4 s; pair 2-3: 10 m up at 4 m/s -> 5 s
-    np.testing.assert_allclose(t, [6.4, 5.0])
+def _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, dt, horizon, every):
+    """Step every point by hand (ZOH, bang-bang plan), test every pair at every sample."""
+    m = len(pos)
+    p = [list(map(float, q)) for q in pos]
+    v = [list(map(float, q)) for q in vel]
+    out = {}
+
+    def check():
+        for i in range(m):
+            for j in range(m):
+                dx = p[j][0] - p[i][0]
+                if i == j or not (dx > 0 or (dx == 0 and j > i)) or not dx < d_h[i]:
+                    continue
+                s = (p[i][0] - p[j][0], p[i][1] - p[j][1])
+                w = (v[i][0] - v[j][0], v[i][1] - v[j][1])
+                ns, nw = math.hypot(*s), math.hypot(*w)
+                cos = 0.0 if nw == 0 else 1.0 if ns == 0 else -(s[0] * w[0] + s[1] * w[1]) / (ns * nw)
+                if abs(p[j][1] - p[i][1]) < max(30.0, math.hypot(*v[i]) * cos):
+                    key = (min(i, j), max(i, j))
+                    c, d = out.get(key, (0, math.inf))
+                    out[key] = (c + 1, min(d, ns))
+
+    check()
+    for k in range(int(math.ceil(horizon / dt))):
+        for i in range(m):
+            kk, n = plan_k[i] + k, plan_n[i]
+            a_x = ax[i] if kk < n else 0.0
+            a_y = 0.0 if kk >= n else ay[i] if kk < n // 2 else -ay[i] if kk >= n - n // 2 else 0.0
+            p[i][0] += v[i][0] * dt + 0.5 * a_x * dt * dt
+            p[i][1] += v[i][1] * dt + 0.5 * a_y * dt * dt
+            v[i][0] += a_x * dt
+            v[i][1] += a_y * dt
+        if (k + 1) % every == 0:
+            check()
+    return out
+
+
+def test_predict_matches_hand_stepping():
+    rng = np.random.default_rng(5)
+    m = 14
+    pos = np.stack([rng.uniform(0, 600, m), rng.choice([100.0, 200.0], m)], 1)
+    vel = np.stack([np.where(pos[:, 1] > 150, 60.0, 45.0) + rng.uniform(-3, 3, m), np.zeros(m)], 1)
+    plan_n = np.where(rng.random(m) < 0.4, 92, 0)
+    plan_k = np.where(plan_n > 0, rng.integers(0, 40, m), 0)
+    ax = np.where(plan_n > 0, 1.6, 0.0)
+    ay = np.where(pos[:, 1] > 150, -4.7, 4.7) * (plan_n > 0)
+    d_h = rng.uniform(60, 115, m)
+    a, b, count, dmin = predict(pos, vel, np.ones(m, bool), plan_k, plan_n, ax, ay, d_h, dt=0.1,
+                                horizon_s=6.0, sample_s=0.5, c_vert=1.0, vertical_min_m=30.0)
+    want = _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, 0.1, 6.0, 5)
+    assert want
+    got = {(int(i), int(j)): (int(c), float(d)) for i, j, c, d in zip(a, b, count, dmin)}
+    assert set(got) == set(want)
+    for k in want:
+        assert got[k][0] == want[k][0]
+        assert got[k][1] == pytest.approx(want[k][1], rel=1e-9, abs=1e-6)
 
 
 def _crowded(policy, **ls):

@@ -3,31 +3,38 @@ small MILP per decision step (scipy's ``milp``, HiGHS).
 
 A decision step is a step with at least one 3-D conflict involving an aircraft flying in
 a layer (a *candidate*: active, not on a switch manoeuvre). Each candidate ``i`` gets
-binaries ``z_i`` (stay) and ``s_iL`` (switch to the adjacent layer ``L`` now), exactly one
-of them 1. Predictions, all from the current state (docs/simulator.md, "assignment"):
+binaries ``z_i`` (stay) and ``s_o`` (option ``o``: switch to an adjacent layer now),
+exactly one of them 1. Predictions (:func:`predict`), all from the current state over
+the horizon ``H`` sampled every ``sample_s``:
 
-* ``tau_p`` [s]: remaining conflict time of pair ``p`` if nobody switches, constant
-  velocities, capped at the horizon: the first time the horizontal gap reaches the
-  follower's ``d_safe`` or the height difference reaches ``vertical_min_m``;
-* ``tau_p^i = min(tau_p, t_sep,i)`` if ``i`` switches: ``t_sep,i = sqrt(2 vertical_min_m /
-  |a_y,i|)`` is when its closed-form profile (which keeps ``||a|| = a_max``, so the a_max
-  limit holds by construction) has put ``vertical_min_m`` between it and its layer;
-* the landing slot: a switch option exists only if the gap at arrival, predicted by
-  :meth:`uamopt.control.layer_switch.LayerSwitcher.arrival_free` (the target layer's
-  traffic and the running switches at the landing time), is at least ``d_safe`` on both
-  sides; two switch options (or one and a running switch) in the same inter-layer corridor
-  whose manoeuvres overlap along x within ``d_safe`` of the faster layer exclude each other
+* every aircraft not deciding flies on: at constant velocity in its layer, along its own
+  plan if it is switching; a candidate that stays flies at constant velocity; an option
+  is a *ghost* flying the closed-form switch plan from now (``||a|| <= a_max`` at every
+  step by construction, :func:`uamopt.physics.kinematics.layer_switch_plan`), then its
+  new layer's speed;
+* the predicted conflict time of a pair is ``sample_s`` times the number of samples in
+  which the 3-D rule (:func:`uamopt.physics.safety.conflict_pairs`, the simulator's) holds
+  for the predicted positions: ``tau_ij`` between two aircraft that stay, ``c_o`` summed
+  over everyone for a ghost (its manoeuvre against both layers' traffic), ``c_i`` summed
+  over the non-candidates for a candidate that stays;
+* an option is admissible only if its landing gap, predicted by
+  :meth:`uamopt.control.layer_switch.LayerSwitcher.arrival_free`, is ``>= d_safe`` on both
+  sides, and if its predicted smallest distance to any other aircraft during the horizon is
+  not below ``min(that of staying, vertical_min_m)`` (a manoeuvre is never predicted to
+  bring anyone closer than staying would, unless it stays at least the protection zone's
+  half-height away);
+* two options (or an option and a running switch) of one inter-layer corridor whose
+  manoeuvres overlap along x within ``d_safe`` of the faster layer exclude each other
   (``s_a + s_b <= 1``), as do two landings in one layer closer than ``d_safe``.
 
 Objective: predicted conflict time plus ``switch_cost_s`` per manoeuvre,
 
-    min  sum_{p in C x C} [tau_p y_p + sum_L (tau_p^i s_iL + tau_p^j s_jL)]
-       + sum_{p in C x N} [tau_p z_i + tau_p^i sum_L s_iL] + switch_cost_s sum s
-    s.t. z_i + sum_L s_iL = 1,   y_p >= z_i + z_j - 1,   incompatibilities,   binaries
+    min  sum_i c_i z_i + sum_o (c_o + switch_cost_s) s_o + sum_{p in C x C} tau_p y_p
+    s.t. z_i + sum_{o of i} s_o = 1,   y_p >= z_i + z_j - 1,   incompatibilities,   binaries
 
-(``C x C``: pairs of two candidates, ``y_p`` = both stay; ``C x N``: a candidate and an
-aircraft already switching). Only one of a candidate pair can switch (their manoeuvres
-overlap), so the pair cost is exact for the prediction.
+(``y_p`` = both candidates of pair ``p`` stay). A pair is counted once when at most one of
+its aircraft switches; with both switching each ghost's cost counts it (an overestimate
+that only makes the MILP more cautious).
 """
 
 from __future__ import annotations
@@ -41,26 +48,13 @@ from numpy.typing import NDArray
 from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, milp
 
-__all__ = ["Decision", "remaining_conflict_time", "solve_assignment"]
+__all__ = ["SAMPLE_S", "Decision", "predict", "solve_assignment"]
 
 FloatA = NDArray[np.float64]
 IntA = NDArray[np.int64]
 
-
-def remaining_conflict_time(pos: FloatA, vel: FloatA, f: IntA, lead: IntA, d_h: FloatA,
-                            vertical_min_m: float, horizon_s: float) -> FloatA:
-    """Time [s] until each pair (f, l) in conflict leaves it under constant velocities:
-    the horizontal gap reaching ``d_h[f]`` or the height difference reaching
-    ``vertical_min_m``, whichever comes first; ``horizon_s`` if neither within it."""
-    gap = pos[lead, 0] - pos[f, 0]
-    rate = vel[lead, 0] - vel[f, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_h = np.where(rate > 0, (d_h[f] - gap) / rate, np.inf)
-        dh = pos[lead, 1] - pos[f, 1]
-        dvy = vel[lead, 1] - vel[f, 1]
-        apart = np.where(dh == 0, dvy != 0, np.sign(dh) * dvy > 0)
-        t_v = np.where(apart, (vertical_min_m - np.abs(dh)) / np.abs(dvy), np.inf)
-    return np.clip(np.minimum(t_h, t_v), 0.0, horizon_s)
+#: Sampling of the predictions [s]: conflict times are counted in samples of this length.
+SAMPLE_S = 0.5
 
 
 @dataclass
@@ -72,7 +66,7 @@ class Decision:
     status: int  # scipy milp status (0 optimal)
     message: str
     solve_time_s: float
-    predicted_conflict_s: float  # objective's conflict-time part at the optimum
+    predicted_conflict_s: float  # objective's conflict-time part at the optimum [pair-s]
     predicted_stay_s: float  # the same if nobody switches (the do-nothing baseline)
     n_vars: int
     n_constraints: int
@@ -83,60 +77,94 @@ class Decision:
         return self.status == 0
 
 
-def solve_assignment(*, cand: IntA, options: list[tuple[int, int]], opt_x: FloatA,
-                     opt_land: FloatA, opt_tsep: FloatA, opt_corridor: IntA,
-                     pairs_cc: list[tuple[int, int, float]], pairs_cn: list[tuple[int, float]],
+def predict(pos: FloatA, vel: FloatA, active, plan_k: IntA, plan_n: IntA, plan_ax: FloatA,
+            plan_ay: FloatA, d_h: FloatA, *, dt: float, horizon_s: float, sample_s: float,
+            c_vert: float, vertical_min_m: float):
+    """Predicted 3-D conflicts of ``M`` points over ``[0, horizon_s]``.
+
+    Each point flies its discrete switch plan (elapsed ``plan_k`` of ``plan_n`` steps,
+    ``plan_ax``, signed ``plan_ay``; ``plan_n = 0``: no plan) exactly (zero-order hold, the
+    simulator's integration), then on at constant velocity. Returns ``(a, b, count,
+    dmin)``: the point pairs ever predicted in conflict, the number of samples in conflict
+    and their smallest Euclidean distance [m] over those samples. All samples go into one
+    detector call (x shifted per sample), so the cost is one sort."""
+    from uamopt.physics.kinematics import SwitchPlan, schedule_accel
+    from uamopt.physics.safety import conflict_pairs
+
+    m = pos.shape[0]
+    every = max(1, int(round(sample_s / dt)))
+    n_steps = int(np.ceil(horizon_s / dt))
+    plan = SwitchPlan(n_steps=plan_n, a_x=plan_ax, a_y=plan_ay, dt=dt)
+    p, v = pos.astype(float).copy(), vel.astype(float).copy()
+    snaps_p, snaps_v = [p.copy()], [v.copy()]
+    for k in range(n_steps):
+        ax, ay, _ = schedule_accel(plan, plan_k + k)
+        a = np.stack([ax, ay], axis=1)
+        p += v * dt + 0.5 * a * dt * dt
+        v += a * dt
+        if (k + 1) % every == 0:
+            snaps_p.append(p.copy())
+            snaps_v.append(v.copy())
+    S = len(snaps_p)
+    P = np.concatenate(snaps_p)
+    V = np.concatenate(snaps_v)
+    span = float(np.ptp(P[:, 0])) + 4.0 * float(np.max(d_h)) + 1.0
+    P[:, 0] += np.repeat(np.arange(S) * span, m)
+    f, lead = conflict_pairs(P, V, np.tile(d_h, S), c_vert=c_vert,
+                             vertical_min_m=vertical_min_m, active=np.tile(active, S))
+    if f.size == 0:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e.copy(), e.copy(), np.zeros(0)
+    dist = np.hypot(P[lead, 0] - P[f, 0], P[lead, 1] - P[f, 1])
+    a, b = f % m, lead % m
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    code = lo * m + hi
+    uniq, inv, count = np.unique(code, return_inverse=True, return_counts=True)
+    dmin = np.full(uniq.size, np.inf)
+    np.minimum.at(dmin, inv, dist)
+    return uniq // m, uniq % m, count, dmin
+
+
+def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_x: FloatA,
+                     opt_land: FloatA, opt_corridor: IntA, opt_cost: FloatA,
+                     stay_cost: FloatA, pairs_cc: list[tuple[int, int, float]],
                      running: list[tuple[int, float, float]], pad_m: float,
-                     land_sep_m: FloatA, switch_cost_s: float, time_limit_s: float) -> Decision:
+                     land_sep_m: FloatA, switch_cost_s: float, time_limit_s: float,
+                     cand: IntA | None = None) -> Decision:
     """Build and solve the MILP (module docstring).
 
     Parameters
     ----------
-    cand : aircraft index of each candidate ``c = 0..C-1``.
-    options : ``(c, layer)`` per switch option ``o``; ``opt_x`` start x [m], ``opt_land``
-        landing x [m], ``opt_tsep`` ``t_sep`` [s], ``opt_corridor`` corridor key.
-    pairs_cc : ``(c_i, c_j, tau)`` conflicts between two candidates.
-    pairs_cn : ``(c_i, tau)`` conflicts of a candidate with a non-candidate.
+    n_cand : number of candidates ``C``; options ``o`` belong to candidate ``opt_c[o]``
+        and go to layer ``opt_l[o]``, start at ``opt_x`` and land at ``opt_land`` [m] in
+        corridor ``opt_corridor``; ``opt_cost`` their predicted conflict time [s].
+    stay_cost : ``[C]`` predicted conflict time of staying against non-candidates [s].
+    pairs_cc : ``(c_i, c_j, tau)`` predicted conflicts between two candidates that stay.
     running : ``(corridor, x_lo, x_hi)`` of the switches already flying.
     pad_m : along-x clearance between two manoeuvres of one corridor [m].
     land_sep_m : ``d_safe`` at the option's target layer speed [m].
+    cand : aircraft index per candidate (reported back in the Decision).
     """
     t0 = time.perf_counter()
-    C, n_o, P = cand.size, len(options), len(pairs_cc)
-    opt_c = np.array([c for c, _ in options], dtype=np.int64).reshape(-1)
-    opt_l = np.array([L for _, L in options], dtype=np.int64).reshape(-1)
+    C, n_o, P = int(n_cand), int(np.size(opt_c)), len(pairs_cc)
+    opt_c = np.asarray(opt_c, dtype=np.int64).reshape(-1)
+    opt_l = np.asarray(opt_l, dtype=np.int64).reshape(-1)
     cc = np.array(pairs_cc, dtype=float).reshape(-1, 3)
-    cn = np.array(pairs_cn, dtype=float).reshape(-1, 2)
     ci, cj, tau_cc = cc[:, 0].astype(np.int64), cc[:, 1].astype(np.int64), cc[:, 2]
-    ni, tau_cn = cn[:, 0].astype(np.int64), cn[:, 1]
     # variables: z[0:C], s[C:C+n_o], y[C+n_o:C+n_o+P]
     nv = C + n_o + P
-    cost = np.zeros(nv)
-    cost[C + n_o:] = tau_cc
-    np.add.at(cost, ni, tau_cn)
-    if n_o:
-        # per option: its pairs are those of its candidate (the other one stays)
-        pc = np.concatenate([ci, cj, ni])
-        pt = np.concatenate([tau_cc, tau_cc, tau_cn])
-        order = np.argsort(pc, kind="stable")
-        pc, pt = pc[order], pt[order]
-        lo_i = np.searchsorted(pc, opt_c, side="left")
-        cnt = np.searchsorted(pc, opt_c, side="right") - lo_i
-        r_o = np.repeat(np.arange(n_o), cnt)
-        k = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo_i, cnt)
-        np.add.at(cost, C + r_o, np.minimum(pt[k], opt_tsep[r_o]))
-    stay_total = float(tau_cc.sum() + tau_cn.sum())
+    cost = np.concatenate([np.asarray(stay_cost, dtype=float), np.asarray(opt_cost, dtype=float),
+                           tau_cc])
+    stay_total = float(np.sum(stay_cost) + tau_cc.sum())
     conflict_cost = cost.copy()
     cost[C:C + n_o] += switch_cost_s
-    # one choice per candidate: z_c + sum s_c. = 1
-    rows = [np.arange(C), opt_c]
+    rows = [np.arange(C), opt_c]  # one choice per candidate: z_c + sum s_c. = 1
     cols = [np.arange(C), C + np.arange(n_o)]
     vals = [np.ones(C), np.ones(n_o)]
     lb = [np.ones(C)]
     ub = [np.ones(C)]
     r = C
-    # y_p - z_i - z_j >= -1
-    rp = r + np.arange(P)
+    rp = r + np.arange(P)  # y_p - z_i - z_j >= -1
     rows += [rp, rp, rp]
     cols += [C + n_o + np.arange(P), ci, cj]
     vals += [np.ones(P), -np.ones(P), -np.ones(P)]
@@ -165,12 +193,11 @@ def solve_assignment(*, cand: IntA, options: list[tuple[int, int]], opt_x: Float
         for corr, xl, xh in running:
             upper[C + np.flatnonzero((opt_corridor == corr) & (lo < xh) & (xl < hi))] = 0.0
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-    lb, ub = np.concatenate(lb), np.concatenate(ub)
     A = sparse.csr_array((vals, (rows, cols)), shape=(r, nv))
     res = milp(cost, integrality=np.ones(nv), bounds=Bounds(np.zeros(nv), upper),
-               constraints=[LinearConstraint(A, lb, ub)],
+               constraints=[LinearConstraint(A, np.concatenate(lb), np.concatenate(ub))],
                options={"time_limit": float(time_limit_s), "disp": False})
-    dt = time.perf_counter() - t0
+    elapsed = time.perf_counter() - t0
     target = np.full(C, -1, dtype=np.int64)
     pred = float("nan")
     if res.status == 0 and res.x is not None:
@@ -178,6 +205,7 @@ def solve_assignment(*, cand: IntA, options: list[tuple[int, int]], opt_x: Float
         on = np.flatnonzero(x[C:C + n_o] > 0.5)
         target[opt_c[on]] = opt_l[on]
         pred = float(conflict_cost @ x)
-    return Decision(candidates=cand, target=target, status=int(res.status),
-                    message=str(res.message), solve_time_s=dt, predicted_conflict_s=pred,
+    return Decision(candidates=np.arange(C) if cand is None else np.asarray(cand),
+                    target=target, status=int(res.status), message=str(res.message),
+                    solve_time_s=elapsed, predicted_conflict_s=pred,
                     predicted_stay_s=stay_total, n_vars=nv, n_constraints=r)

@@ -242,23 +242,15 @@ class LayerSwitcher:
     def decide(self, st: SimState, pairs: tuple[IntA, IntA], d_safe: FloatA):
         """The ``assignment`` MILP for the current state (:mod:`uamopt.control.assignment`);
         returns its :class:`~uamopt.control.assignment.Decision` (nothing is applied)."""
-        from uamopt.control.assignment import remaining_conflict_time, solve_assignment
+        from uamopt.control.assignment import SAMPLE_S, predict, solve_assignment
 
         cfg, sc = self.cfg, self.sc
-        f, lead = (np.asarray(a, dtype=np.int64) for a in pairs)
+        f, lead = (np.asarray(x, dtype=np.int64) for x in pairs)
         inl = st.in_layer
-        keep = inl[f] | inl[lead]
-        f, lead = f[keep], lead[keep]
         cand = np.unique(np.concatenate([f[inl[f]], lead[inl[lead]]]))
-        where = np.full(st.n, -1, dtype=np.int64)
-        where[cand] = np.arange(cand.size)
-        tau = remaining_conflict_time(st.pos, st.vel, f, lead, d_safe, sc.safety.vertical_min_m,
-                                      cfg.assignment_horizon_s)
-        cf, cl = where[f], where[lead]
-        both = (cf >= 0) & (cl >= 0)
-        pairs_cc = list(zip(cf[both].tolist(), cl[both].tolist(), tau[both].tolist()))
-        one = np.where(cf >= 0, cf, cl)[~both]
-        pairs_cn = list(zip(one.tolist(), tau[~both].tolist()))
+        n, C = st.n, cand.size
+        where = np.full(n, -1, dtype=np.int64)
+        where[cand] = np.arange(C)
         nl = self.heights.size
         opt_c, opt_l = [], []
         for step in (1, -1):
@@ -269,22 +261,59 @@ class LayerSwitcher:
             opt_l.append(tgt[ok])
         oc, ol = np.concatenate(opt_c), np.concatenate(opt_l)
         ai = cand[oc]
-        if oc.size:
-            T, x_land = self.landing(st, ai, ol)
-            a_y = self._profile(st.vel[ai, 0], st.pos[ai, 1], ol).a_y
-            t_sep = np.sqrt(2.0 * sc.safety.vertical_min_m / np.abs(a_y))
-        else:
-            x_land = t_sep = np.zeros(0)
-        sw = np.flatnonzero(st.active & (st.sw_state == SWITCHING) & (st.target >= 0))
-        R = (st.sw_n[sw] - st.sw_k[sw]) * self.dt
-        e_k = st.pos[sw, 0] + st.vel[sw, 0] * R + 0.5 * st.sw_ax[sw] * R * R
-        running = list(zip(_pair_key(st.layer[sw], st.target[sw]).tolist(),
-                           np.minimum(st.pos[sw, 0], e_k).tolist(),
-                           np.maximum(st.pos[sw, 0], e_k).tolist()))
+        n_o = oc.size
+        plan = layer_switch_plan(self._profile(st.vel[ai, 0], st.pos[ai, 1], ol), self.dt)
+        # points: every aircraft as it flies on, then one ghost per option flying its switch
+        sw = st.active & (st.sw_state == SWITCHING)
+        v_ghost = np.maximum(np.abs(st.vel[ai, 0]), self.speeds[ol])
+        a, b, count, dmin = predict(
+            np.concatenate([st.pos, st.pos[ai]]), np.concatenate([st.vel, st.vel[ai]]),
+            np.concatenate([st.active, np.ones(n_o, bool)]),
+            np.concatenate([np.where(sw, st.sw_k, 0), np.zeros(n_o, np.int64)]),
+            np.concatenate([np.where(sw, st.sw_n, 0), plan.n_steps]),
+            np.concatenate([np.where(sw, st.sw_ax, 0.0), plan.a_x]),
+            np.concatenate([np.where(sw, st.sw_ay, 0.0), plan.a_y]),
+            np.concatenate([d_safe, d_safe_of(v_ghost, sc)]),
+            dt=self.dt, horizon_s=cfg.assignment_horizon_s, sample_s=SAMPLE_S,
+            c_vert=sc.safety.c_vert_s, vertical_min_m=sc.safety.vertical_min_m)
+        tau = count * SAMPLE_S
+        ga, gb = a >= n, b >= n  # b > a, so a ghost pair has gb (and maybe ga)
+        one = gb & ~ga
+        o = b[one] - n
+        j = a[one]
+        own = j == ai[o]
+        o, j, t_o, d_o = o[~own], j[~own], tau[one][~own], dmin[one][~own]
+        opt_cost = np.zeros(n_o)
+        np.add.at(opt_cost, o, t_o)
+        opt_dmin = np.full(n_o, np.inf)
+        np.minimum.at(opt_dmin, o, d_o)
+        real = ~gb
+        ra, rb, rt, rd = a[real], b[real], tau[real], dmin[real]
+        wa, wb = where[ra], where[rb]
+        stay_cost = np.zeros(C)
+        stay_dmin = np.full(C, np.inf)
+        for wx in (wa, wb):
+            k = wx >= 0
+            np.minimum.at(stay_dmin, wx[k], rd[k])
+        both = (wa >= 0) & (wb >= 0)
+        single = (wa >= 0) ^ (wb >= 0)
+        np.add.at(stay_cost, np.where(wa >= 0, wa, wb)[single], rt[single])
+        pairs_cc = list(zip(wa[both].tolist(), wb[both].tolist(), rt[both].tolist()))
+        # a manoeuvre must not be predicted to bring the aircraft closer to anyone than
+        # staying would, or than the vertical floor of the protection zone
+        keep = opt_dmin >= np.minimum(stay_dmin[oc], sc.safety.vertical_min_m) - 1e-9
+        oc, ol, ai = oc[keep], ol[keep], ai[keep]
+        T, x_land = self.landing(st, ai, ol)
+        swk = np.flatnonzero(sw & (st.target >= 0))
+        R = (st.sw_n[swk] - st.sw_k[swk]) * self.dt
+        e_k = st.pos[swk, 0] + st.vel[swk, 0] * R + 0.5 * st.sw_ax[swk] * R * R
+        running = list(zip(_pair_key(st.layer[swk], st.target[swk]).tolist(),
+                           np.minimum(st.pos[swk, 0], e_k).tolist(),
+                           np.maximum(st.pos[swk, 0], e_k).tolist()))
         return solve_assignment(
-            cand=cand, options=list(zip(oc.tolist(), ol.tolist())), opt_x=st.pos[ai, 0],
-            opt_land=x_land, opt_tsep=t_sep, opt_corridor=_pair_key(st.layer[ai], ol),
-            pairs_cc=pairs_cc, pairs_cn=pairs_cn, running=running,
+            n_cand=C, cand=cand, opt_c=oc, opt_l=ol, opt_x=st.pos[ai, 0], opt_land=x_land,
+            opt_corridor=_pair_key(st.layer[ai], ol), opt_cost=opt_cost[keep],
+            stay_cost=stay_cost, pairs_cc=pairs_cc, running=running,
             pad_m=float(d_safe_of(np.array([self.speeds.max()]), sc)[0]),
             land_sep_m=d_safe_of(self.speeds[ol], sc), switch_cost_s=cfg.assignment_switch_cost_s,
             time_limit_s=cfg.assignment_time_limit_s)
