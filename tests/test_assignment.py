@@ -159,3 +159,29 @@ def test_gap_checked_never_lands_into_a_predicted_conflict():
     assert log.events_of("start")
     for e in log.events_of("request"):
         assert e["target"] >= 1
+
+
+def test_switching_command_writes_and_rejects(tmp_path):
+    import csv
+    import json
+
+    from uamopt.cli.switching import run_switching
+    from uamopt.errors import InputError
+
+    src = tmp_path / "small.toml"  # the overcrowded geometry, fewer aircraft, short horizon
+    src.write_text('schema = "uamopt.problem/1"\nname = "small"\n[airspace]\nx_max_m = 4000.0\n'
+                   '[layer_switching]\npolicy = "assignment"\nassignment_horizon_s = 3.0\n'
+                   '[aircraft]\nallow_start_in_conflict = true\n[aircraft.generator]\n'
+                   'placement = "uniform"\nn_per_layer = 8\nseed = 1\n')
+    out = tmp_path / "sw"
+    assert run_switching(src, out, every_s=2.0, quick=True) == 0
+    rows = list(csv.DictReader(open(out / "decisions.csv")))
+    assert rows and all(r["milp_status"] == "0" for r in rows)
+    s = json.loads((out / "summary.json").read_text())["summary"]
+    assert s["n_states"] == len(rows)
+    # realised conflict time of the candidates' pairs is observed for every policy
+    assert all(float(r["none_candidate_conflict_s"]) > 0 for r in rows)
+    bad = tmp_path / "bad"
+    with pytest.raises(InputError, match="--policy"):
+        run_switching(None, bad, policy="nope")
+    assert not bad.exists()

@@ -204,6 +204,21 @@ def slots(
 
 
 @app.command()
+def switching(
+    file: Path | None = typer.Argument(None, help="Scenario file; default: problems/scenario/overcrowded.toml."),
+    out: Path = typer.Option(Path("out/switching"), "--out", help="Output directory."),
+    every: float = typer.Option(2.0, "--every", help="Seconds between the decision states compared."),
+    policy: str = typer.Option("gradient", "--policy", help="Policy that flies the aircraft: gradient | qp."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the run."),
+    quick: bool = typer.Option(False, "--quick", help="Only the first 4 s of the flight."),
+) -> None:
+    """Alg. 3 vs the assignment MILP on identical states: predicted and realised conflict time."""
+    from uamopt.cli.switching import run_switching
+
+    raise typer.Exit(run_switching(file, out, every, seed, policy, quick))
+
+
+@app.command()
 def study(
     file: Path = typer.Argument(..., help="Study file (TOML, schema uamopt.study/1)."),
     out: Path = typer.Option(..., "--out", help="Results folder (resumed if it holds this study)."),

@@ -194,6 +194,7 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_x: FloatA,
             upper[C + np.flatnonzero((opt_corridor == corr) & (lo < xh) & (xl < hi))] = 0.0
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     A = sparse.csr_array((vals, (rows, cols)), shape=(r, nv))
+    t1 = time.perf_counter()
     res = milp(cost, integrality=np.ones(nv), bounds=Bounds(np.zeros(nv), upper),
                constraints=[LinearConstraint(A, np.concatenate(lb), np.concatenate(ub))],
                options={"time_limit": float(time_limit_s), "disp": False})
@@ -208,4 +209,5 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_x: FloatA,
     return Decision(candidates=np.arange(C) if cand is None else np.asarray(cand),
                     target=target, status=int(res.status), message=str(res.message),
                     solve_time_s=elapsed, predicted_conflict_s=pred,
-                    predicted_stay_s=stay_total, n_vars=nv, n_constraints=r)
+                    predicted_stay_s=stay_total, n_vars=nv, n_constraints=r,
+                    extras=dict(build_s=t1 - t0, milp_s=elapsed - (t1 - t0)))

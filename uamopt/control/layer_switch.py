@@ -62,6 +62,7 @@ State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -244,6 +245,7 @@ class LayerSwitcher:
         returns its :class:`~uamopt.control.assignment.Decision` (nothing is applied)."""
         from uamopt.control.assignment import SAMPLE_S, predict, solve_assignment
 
+        t0 = time.perf_counter()
         cfg, sc = self.cfg, self.sc
         f, lead = (np.asarray(x, dtype=np.int64) for x in pairs)
         inl = st.in_layer
@@ -310,13 +312,16 @@ class LayerSwitcher:
         running = list(zip(_pair_key(st.layer[swk], st.target[swk]).tolist(),
                            np.minimum(st.pos[swk, 0], e_k).tolist(),
                            np.maximum(st.pos[swk, 0], e_k).tolist()))
-        return solve_assignment(
+        t_pred = time.perf_counter() - t0
+        dec = solve_assignment(
             n_cand=C, cand=cand, opt_c=oc, opt_l=ol, opt_x=st.pos[ai, 0], opt_land=x_land,
             opt_corridor=_pair_key(st.layer[ai], ol), opt_cost=opt_cost[keep],
             stay_cost=stay_cost, pairs_cc=pairs_cc, running=running,
             pad_m=float(d_safe_of(np.array([self.speeds.max()]), sc)[0]),
             land_sep_m=d_safe_of(self.speeds[ol], sc), switch_cost_s=cfg.assignment_switch_cost_s,
             time_limit_s=cfg.assignment_time_limit_s)
+        dec.extras["predict_s"] = t_pred
+        return dec
 
     def _competitors(self, st: SimState, q: IntA, cand: BoolA) -> IntA:
         """Number of competing requests among ``cand`` for each aircraft in ``q`` (self excluded)."""
@@ -366,6 +371,8 @@ class LayerSwitcher:
                                n_candidates=int(dec.candidates.size),
                                n_switch=int(np.count_nonzero(dec.target >= 0)),
                                status=dec.status, solve_time_s=dec.solve_time_s,
+                               predict_time_s=dec.extras["predict_s"],
+                               milp_time_s=dec.extras["milp_s"],
                                predicted_conflict_s=dec.predicted_conflict_s,
                                predicted_stay_s=dec.predicted_stay_s, n_vars=dec.n_vars))
             if dec.ok:

@@ -19,8 +19,9 @@ import numpy as np
 from uamopt.fleet import SWITCHING
 from uamopt.io import atomic_savefig
 
-__all__ = ["FIELD_PANELS", "FIELD_UNITS", "aircraft_colors", "aircraft_legend", "field_panel_values", "plot_field",
-           "plot_fields", "plot_trajectories", "plot_velocity", "save"]
+__all__ = ["FIELD_PANELS", "FIELD_UNITS", "aircraft_colors", "aircraft_legend", "conflict_samples",
+           "field_panel_values", "plot_field", "plot_fields", "plot_space_time", "plot_trajectories",
+           "plot_velocity", "save"]
 
 #: Fig. 12's panels: title and what is plotted (weighted field values; (a)/(b) the CPF
 #: force magnitude [m/s^2], with and without the goal field)
@@ -106,6 +107,54 @@ def plot_trajectories(flight: Any, heights_m: Sequence[float], ax: Any = None, *
         ax.plot(xs, hs, "kv", ms=5, label="switch start")
         ax.legend(loc="upper left", fontsize=8)
     ax.set(xlabel="x [m]", ylabel="height [m]")
+    return ax
+
+
+def conflict_samples(log: Any) -> np.ndarray:
+    """``[T, N]`` bool: aircraft in a conflict episode at each sample (from the events)."""
+    m = np.zeros(np.asarray(log.active).shape, dtype=bool)
+    start: dict[tuple[int, int], int] = {}
+    last = m.shape[0]
+    for e in log.events:
+        if "leader" not in e:
+            continue
+        key = (min(e["aircraft"], e["leader"]), max(e["aircraft"], e["leader"]))
+        if e["type"] == "conflict_start":
+            start[key] = e["step"]
+        elif e["type"] in ("conflict_end", "conflict_open_at_end"):
+            k0 = start.pop(key)
+            k1 = e["step"] if e["type"] == "conflict_end" else last
+            m[k0:k1, list(key)] = True
+    return m
+
+
+def plot_space_time(log: Any, layer: int, ax: Any = None, *,
+                    colors: Sequence[Any] | None = None, lw: float = 1.0) -> Any:
+    """Fig. 10 as a space-time plot of one layer: x [m] against t [s] of the aircraft in
+    ``layer`` (solid), switching into or out of it (dashed), samples in a 3-D conflict (red
+    dots), switch starts (triangle up, in the origin layer) and landings (triangle down,
+    in the target layer), with a legend entry for each."""
+    ax = _axes(ax, (9, 3))
+    t, x = log.t_s, log.pos[..., 0]
+    act = np.asarray(log.active)
+    sw = act & (np.asarray(log.sw_state) == SWITCHING)
+    in_l = act & ~sw & (np.asarray(log.layer) == layer)
+    moving = sw & ((np.asarray(log.layer) == layer) | (np.asarray(log.target) == layer))
+    for i in range(x.shape[1]):
+        kw = _line_kw(colors, i, lw)
+        kw.setdefault("color", "0.45")
+        ax.plot(t, np.where(in_l[:, i], x[:, i], np.nan), **kw)
+        ax.plot(t, np.where(moving[:, i], x[:, i], np.nan), ls="--", **kw)
+    ax.plot([], [], color="0.3", lw=1.0, label="in layer")
+    ax.plot([], [], color="0.3", lw=1.0, ls="--", label="switching")
+    kk, ii = np.nonzero(conflict_samples(log) & (in_l | moving))
+    ax.plot(t[kk], x[kk, ii], ".", color="red", ms=2.5, label="in conflict (3-D)")
+    st = [e for e in log.events if e["type"] == "start" and e["layer"] == layer]
+    ax.plot([e["t_s"] for e in st], [e["x_m"] for e in st], "k^", ms=5, label="switch start")
+    land = [e for e in log.events if e["type"] == "complete" and e["target"] == layer]
+    ax.plot([e["t_s"] for e in land], [e["x_m"] for e in land], "kv", ms=5,
+            label="switch landed")
+    ax.grid(alpha=0.3)
     return ax
 
 

@@ -10,7 +10,8 @@ Files (each written atomically: temporary file in the same directory, then ``os.
   against the same flight (same scenario, policy, switching, seed) with
   ``--planner none``, flown here too;
 * ``timings.json``: its wall-clock numbers (:func:`uamopt.io.split_timings`);
-* ``trajectories.png`` (Fig. 10), ``velocity.png`` (Fig. 11 a, b), ``fields.png``
+* ``trajectories.png`` (Fig. 10 as a space-time plot per layer: x against t, conflicts
+  and switches marked), ``velocity.png`` (Fig. 11 a, b), ``fields.png``
   (Fig. 12 a-f), ``data_rate.png`` (Fig. 9-like); ``animation.gif`` with ``animate``.
 """
 
@@ -68,15 +69,18 @@ def _figures(log, sc, out: Path, title: str) -> list[Path]:
     few = n <= figures.MANY_AIRCRAFT
     paths = []
 
-    # Fig. 10: trajectories
-    fig, ax = plt.subplots(figsize=(10.5, 4), layout="constrained")
-    starts = [(e["x_m"], sc.layers.heights_m[e["layer"]]) for e in log.events
-              if e["type"] == "start"]
-    figures.plot_trajectories(log, sc.layers.heights_m, ax, colors=colors,
-                              lw=1.2 if few else 0.4, switch_starts=starts)
-    ax.set(title=f"Trajectories ({title})", xlim=(sc.airspace.x_min_m, sc.airspace.x_max_m))
-    if few:
-        figures.aircraft_legend(fig, colors, log.layer[0])
+    # Fig. 10 as a space-time plot per flight layer: x against t, conflicts and switches
+    layers = sorted({int(v) for v in np.unique(log.layer[log.active])}
+                    | {int(v) for v in np.unique(log.target[log.active]) if v >= 0})
+    fig, axes = plt.subplots(len(layers), 1, figsize=(9, 2.6 * len(layers) + 0.6),
+                             sharex=True, squeeze=False)
+    for ax, lay in zip(axes[::-1, 0], layers, strict=True):  # the top panel: the top layer
+        figures.plot_space_time(log, lay, ax=ax, colors=colors if few else None,
+                                lw=1.0 if few else 0.4)
+        ax.set_ylabel(f"x [m], layer {lay}\n({sc.layers.heights_m[lay]:.0f} m)")
+    axes[0, 0].legend(loc="upper left", fontsize=7, ncol=5)
+    axes[0, 0].set_title(f"Space-time per layer ({title})", fontsize=9)
+    axes[-1, 0].set_xlabel("t [s]")
     paths.append(figures.save(fig, out / "trajectories.png"))
 
     # Fig. 11: horizontal and vertical velocity

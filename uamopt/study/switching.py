@@ -1,0 +1,125 @@
+"""Heuristic vs solver per decision: Alg. 3 and the ``assignment`` MILP on identical states.
+
+One reference flight with the ``assignment`` policy is recorded; every ``every_s`` seconds
+the state *before* that step's switching decision is kept when it holds a 3-D conflict of
+an aircraft flying in a layer. From each kept state:
+
+* **predicted**: the MILP of :meth:`uamopt.control.layer_switch.LayerSwitcher.decide`
+  (its predicted conflict time with the chosen switches, and with nobody switching, over
+  its horizon; the switches it picks; its solve time);
+* **realised**: three forks of the simulation from the identical state, each flown for
+  the MILP's horizon with the same seed: ``assignment``, Alg. 3 (``paper-text``) and no
+  switching. Each reports the conflict time [pair-s] of the pairs with a decision's
+  candidate (the aircraft the MILP decided about, so predicted and realised count the same
+  pairs), the fleet's total conflict time, the smallest 3-D separation and the switches.
+
+The state is captured by wrapping the reference simulator's switcher (the simulator has
+no step observers yet). Rows are plain dicts (:data:`COLUMNS`).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+__all__ = ["COLUMNS", "POLICIES", "compare_switching", "summarise"]
+
+POLICIES = ("assignment", "paper-text", "none")
+
+COLUMNS = ("t_s", "step", "n_candidates", "milp_status", "milp_solve_ms", "milp_n_switch",
+           "predicted_conflict_s", "predicted_stay_s",
+           *(f"{p}_{q}" for p in POLICIES for q in ("candidate_conflict_s", "total_conflict_s",
+                                                    "min_sep_3d_m", "switches")))
+
+
+def _with_policy(sc, policy: str, duration_s: float | None = None):
+    from uamopt.study.spec import instance_mapping
+
+    data = instance_mapping(sc)
+    data["layer_switching"] = {**data.get("layer_switching", {}), "enabled": policy != "none",
+                               "policy": "paper-text" if policy == "none" else policy}
+    if duration_s is not None:
+        data["time"] = {**data.get("time", {}), "duration_s": float(duration_s)}
+    data.setdefault("aircraft", {})["allow_start_in_conflict"] = True  # forks start mid-flight
+    from uamopt.scenario import from_mapping
+
+    return from_mapping(data, source=f"<{sc.name} / {policy}>")
+
+
+def _fork(sc, state, policy: str, horizon_s: float, seed: int, sim_policy: str,
+          candidates: np.ndarray) -> dict[str, Any]:
+    from uamopt import metrics
+    from uamopt.sim import Simulator
+
+    sim = Simulator(_with_policy(sc, policy, horizon_s), planner="none", policy=sim_policy,
+                    seed=seed)
+    sim.state = state.copy()
+    sim.state.step = 0
+    log = sim.run()
+    m = metrics.summary(log)
+    codes = metrics.trace_conflicts(log.pos, log.vel, log.active, log.d_safe,
+                                    c_vert_s=log.c_vert_s, vertical_min_m=log.vertical_min_m)
+    n = log.n_aircraft
+    mine = np.zeros(n, bool)
+    mine[candidates] = True
+    cand_s = sum(log.dt_s for c in codes for code in c.tolist()
+                 if mine[code // n] or mine[code % n])
+    return dict(candidate_conflict_s=float(cand_s), total_conflict_s=m["total_conflict_time_s"],
+                min_sep_3d_m=m["min_separation_3d_m"], switches=m["n_layer_switches_started"])
+
+
+def compare_switching(sc, *, seed: int = 0, every_s: float = 2.0, duration_s: float | None = None,
+                      sim_policy: str = "gradient", max_states: int | None = None
+                      ) -> list[dict[str, Any]]:
+    """Rows (:data:`COLUMNS`) for the decision states of one reference flight of ``sc``."""
+    from uamopt.physics.safety import pair_flags
+    from uamopt.sim import Simulator
+
+    ref = _with_policy(sc, "assignment", duration_s)
+    sim = Simulator(ref, planner="none", policy=sim_policy, seed=seed)
+    every = max(1, int(round(every_s / ref.time.dt_s)))
+    kept: list[tuple[int, Any, Any]] = []
+    update = sim.switcher.update
+
+    def capture(st, front_c, rear_c, rng, t_s, pairs=None, d_safe=None):
+        fc, rc = pair_flags(st.n, *pairs) if pairs is not None else (front_c, rear_c)
+        if (st.step % every == 0 and np.any((fc | rc) & st.in_layer)
+                and (max_states is None or len(kept) < max_states)):
+            kept.append((st.step, st.copy(), (pairs[0].copy(), pairs[1].copy(), d_safe.copy())))
+        return update(st, front_c, rear_c, rng, t_s, pairs, d_safe)
+
+    sim.switcher.update = capture
+    sim.run()
+    rows = []
+    horizon = ref.layer_switching.assignment_horizon_s
+    for step, state, (f, lead, ds) in kept:
+        t0 = time.perf_counter()
+        dec = sim.switcher.decide(state.copy(), (f, lead), ds)
+        row: dict[str, Any] = dict(
+            t_s=step * ref.time.dt_s, step=step, n_candidates=int(dec.candidates.size),
+            milp_status=dec.status, milp_solve_ms=1e3 * dec.solve_time_s,
+            milp_n_switch=int(np.count_nonzero(dec.target >= 0)),
+            predicted_conflict_s=dec.predicted_conflict_s, predicted_stay_s=dec.predicted_stay_s)
+        del t0
+        for p in POLICIES:
+            r = _fork(sc, state, p, horizon, seed + step, sim_policy, dec.candidates)
+            row.update({f"{p}_{k}": v for k, v in r.items()})
+        rows.append(row)
+    return rows
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Means over the decision states, and how often the MILP's choice beat Alg. 3."""
+    if not rows:
+        return dict(n_states=0)
+    out: dict[str, Any] = dict(n_states=len(rows))
+    for c in COLUMNS[2:]:
+        v = [r[c] for r in rows if r[c] is not None and np.isfinite(r[c])]
+        out[f"mean_{c}"] = float(np.mean(v)) if v else None
+    a = np.array([r["assignment_candidate_conflict_s"] for r in rows])
+    b = np.array([r["paper-text_candidate_conflict_s"] for r in rows])
+    out["assignment_better_than_alg3"] = int(np.sum(a < b - 1e-9))
+    out["assignment_worse_than_alg3"] = int(np.sum(a > b + 1e-9))
+    return out
