@@ -13,9 +13,9 @@ import math
 from collections import defaultdict
 
 import pytest
+from uamopt.sim_report import write_simulation
 
 from uamopt.scenario import Scenario
-from uamopt.sim_report import write_simulation
 
 
 def _recompute(path, c_vert, vmin, dt):

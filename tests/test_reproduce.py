@@ -13,6 +13,8 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from uamopt.report import reproduce as RR
 from uamopt.scenario import SCHEMA, Scenario, from_mapping
 from uamopt.study import reproduce as R
@@ -175,3 +177,17 @@ def test_fig13_fleet_is_conflict_free_and_denser() -> None:
         mean_gap = (low[-1] - low[0]) / (n - 1)
         assert prev is None or mean_gap <= prev + 1.0  # non-increasing up to jitter
         prev = mean_gap
+
+
+def test_fig13_paper_geometry_starts_crowded(tmp_path: Path) -> None:
+    """The paper's Fig. 13 placement: N per layer uniformly in [0, 2000] m, in conflict."""
+    sc = _sc()
+    ac, x_max = R.fig13_aircraft(sc, 20, 4, "paper")
+    s = from_mapping({**instance_mapping(sc), "aircraft": ac,
+                      "airspace": {"x_min_m": 0.0, "x_max_m": x_max}})
+    x, layer, _ = s.initial_aircraft()
+    assert x.min() >= 0.0 and x.max() <= 2000.0 and np.bincount(layer)[1:].tolist() == [20, 20]
+    prof = replace(R.TINY, fig13_sizes=(20,))
+    pooled = R.run_fig13(sc, tmp_path, prof, 0, workers=2, progress=False, geometry="paper")
+    assert pooled[(20, False)]["n_conflicts"] > 0  # 20 in 2000 m cannot start conflict-free
+    assert pooled[(20, False)]["t_dur_ipr1_s"] > 0

@@ -38,7 +38,7 @@ from uamopt.study.reproduce.config import (
     Profile,
     config_scenario,
 )
-from uamopt.study.reproduce.fig13 import fig13_claims, run_fig13
+from uamopt.study.reproduce.fig13 import fig13_claims, fig13_table, run_fig13
 from uamopt.study.reproduce.flights import Flight, fleet_rate, fly
 from uamopt.study.spec import instance_mapping
 
@@ -103,7 +103,7 @@ def _plot_fig12(path: Path, f: Flight) -> Path:
     return _save(fig, path)
 
 
-def _plot_fig13(path: Path, pooled: dict) -> Path:
+def _plot_fig13(path: Path, pooled: dict, reading: str = "") -> Path:
     plt = _plt()
     sizes = sorted({n for n, _ in pooled})
     fig, axs = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.8), squeeze=False)
@@ -117,7 +117,7 @@ def _plot_fig13(path: Path, pooled: dict) -> Path:
         ax.set(title=f"{n} aircraft per layer", xlabel="t_dur [s]", ylabel="IPR", ylim=(-0.02, 1.05))
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-    fig.suptitle("Fig. 13: IPR vs duration threshold t_dur (pooled over seeds)")
+    fig.suptitle(f"Fig. 13: IPR vs duration threshold t_dur (pooled over seeds){reading}")
     return _save(fig, path)
 
 
@@ -127,8 +127,8 @@ def _fmt(v: Any) -> str:
     return "—" if v is None else str(v)
 
 
-def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict[str, float]
-            ) -> str:
+def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict[str, float],
+            fig13_readings: dict[str, list[str]] | None = None) -> str:
     n_ok = sum(c["holds"] for c in claims)
     lines = [
         "# Reproduction of Sec. V (`uamopt reproduce`)", "",
@@ -141,13 +141,23 @@ def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict
         why = c["why"].replace("|", "/")
         lines.append(f"| {i} | {c['claim']} | {_fmt(c['paper'])} | {_fmt(c['measured'])} | "
                      f"{'yes' if c['holds'] else '**no**'} | {why} |")
+    if fig13_readings:
+        lines += ["", "## Fig. 13: both readings", "",
+                  "**Paper geometry** (the claims above): N aircraft per layer placed uniformly "
+                  "in [0, 2000] m (seeded), starting in conflict where they must; conflicts "
+                  "judged in 3-D (docs/assumptions.md A23); switching = the paper's Alg. 3.", "",
+                  *fig13_readings["paper"], "",
+                  "**Second reading, packed at >= 1.1 d_safe** (conflict-free starts, the "
+                  "airspace lengthened; docs/reproduce.md):", "", *fig13_readings["packed"]]
     lines += ["", "## Figures", ""]
     caps = {"fig8/fig8.png": "Fig. 8 a–d: delay bound vs failure probability, P{D > 1.5 s} vs load",
             "fig9.png": "Fig. 9 a–c: data rate per phase scheme (simulated flights)",
             "fig10.png": "Fig. 10 a–c: trajectories",
             "fig11.png": "Fig. 11 a–b: horizontal / vertical velocity",
             "fig12.png": "Fig. 12 a–f: composite potential field over time",
-            "fig13.png": "Fig. 13: IPR vs t_dur per fleet size, with and without switching"}
+            "fig13.png": "Fig. 13: IPR vs t_dur per fleet size, with and without switching "
+                         "(paper geometry)",
+            "fig13-packed.png": "Fig. 13, second reading: layers packed at 1.1 d_safe"}
     for fname in FIGURES:
         lines += [f"### {caps[fname]}", "", f"![{caps[fname]}]({fname})", ""]
     lines += ["## Parameters", "", "```json", json.dumps(params, indent=2, default=str), "```", "",
@@ -225,11 +235,23 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     files["fig12"] = _plot_fig12(out / "fig12.png", main)
 
     t0 = time.perf_counter()
-    _log.info("reproduce: Fig. 13, the IPR sweep over fleet sizes (resumable study)")
-    pooled = run_fig13(sc, out / "fig13", prof, seed, workers=nw, progress=progress)
-    timing["fig13 study"] = time.perf_counter() - t0
+    _log.info("reproduce: Fig. 13, the IPR sweep over fleet sizes on the paper geometry (resumable study)")
+    pooled = run_fig13(sc, out / "fig13", prof, seed, workers=nw, progress=progress,
+                       geometry="paper")
+    timing["fig13 study (paper geometry)"] = time.perf_counter() - t0
     claims += fig13_claims(pooled)
-    files["fig13"] = _plot_fig13(out / "fig13.png", pooled)
+    files["fig13"] = _plot_fig13(out / "fig13.png", pooled,
+                                 ", paper geometry: N per layer in [0, 2000] m")
+    t0 = time.perf_counter()
+    _log.info("reproduce: Fig. 13, second reading (layers packed at 1.1 d_safe)")
+    packed = run_fig13(sc, out / "fig13-packed", prof, seed, workers=nw, progress=progress,
+                       geometry="packed")
+    timing["fig13 study (packed at 1.1 d_safe)"] = time.perf_counter() - t0
+    files["fig13-packed"] = _plot_fig13(out / "fig13-packed.png", packed,
+                                        ", second reading: packed at >= 1.1 d_safe")
+    atomic_write_json(out / "fig13-packed" / "pooled.json",
+                      [{"n_per_layer": n, "switching": sw, **v} for (n, sw), v in sorted(packed.items())])
+    readings = {"paper": fig13_table(pooled), "packed": fig13_table(packed)}
     atomic_write_json(out / "fig13" / "pooled.json",
                       [{"n_per_layer": n, "switching": sw, **v} for (n, sw), v in sorted(pooled.items())])
 
@@ -239,7 +261,7 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
               "scenario": instance_mapping(sc), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, "
                                                     f"Python {platform.python_version()}"}
     files["claims"] = atomic_write_json(out / "claims.json", claims)
-    files["report"] = atomic_write_text(out / "report.md", _report(out, claims, params, timing))
+    files["report"] = atomic_write_text(out / "report.md", _report(out, claims, params, timing, readings))
     files["fig8"] = out / "fig8" / "fig8.png"
     return {"claims": claims, "files": {k: str(v) for k, v in files.items()},
             "timing_s": {k: round(v, 2) for k, v in timing.items()}, "profile": prof.name}

@@ -11,7 +11,9 @@ the figures, ``report.md`` and ``claims.json``.
     fig10.png             Fig. 10 a-c: trajectories (airborne, + interference, stationary)
     fig11.png             Fig. 11 a-b: horizontal / vertical velocity (airborne flight)
     fig12.png             Fig. 12 a-f: composite field over time (airborne flight)
-    fig13.png             Fig. 13: IPR vs t_dur, 5/20/30/50 aircraft per layer, +/- switching
+    fig13.png             Fig. 13: IPR vs t_dur, 5/20/30/50 aircraft per layer, +/- switching,
+                          on the paper's geometry (uniform in [0, 2000] m, starts in conflict)
+    fig13-packed.png      the second reading: layers packed at >= 1.1 d_safe (fig13-packed/)
     fig13/                the sweep behind Fig. 13 (uamopt.study: study.toml, instances/,
                           results/ with study.json, cases/*.json, results.csv; resumable)
     claims.json           one entry per claim of Sec. V and the abstract
@@ -73,9 +75,18 @@ from uamopt.study.reproduce.config import (
     config_scenario,
     scheme_cases,
 )
-from uamopt.study.reproduce.fig13 import fig13_claims, fig13_fleet, run_fig13, write_fig13_study
+from uamopt.study.reproduce.fig13 import (
+    FIG13_GEOMETRIES,
+    fig13_aircraft,
+    fig13_claims,
+    fig13_fleet,
+    fig13_table,
+    run_fig13,
+    write_fig13_study,
+)
 from uamopt.study.reproduce.flights import Flight, fly
 
 __all__ = ["CONFIGS", "DEFAULT_SCHEME", "FIGURES", "SCHEMES", "FULL", "QUICK", "TINY", "Flight", "Profile", "config_scenario", "fig8_claims",
            "fig9_claims", "fig10_claims", "fig11_claims", "fig12_claims", "fig13_claims",
-           "fig13_fleet", "fly", "run_fig13", "scheme_cases", "write_fig13_study"]
+           "fig13_fleet", "fig13_aircraft", "fig13_table", "FIG13_GEOMETRIES", "fly", "run_fig13",
+           "scheme_cases", "write_fig13_study"]

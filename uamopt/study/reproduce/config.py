@@ -56,7 +56,7 @@ PCT_TOL = 10.0  # percentages match within 10 percentage points
 CV_RATIO = 2.0  # "fixed phase changes intensely": CV at least twice the continuous's
 
 FIGURES: tuple[str, ...] = ("fig8/fig8.png", "fig9.png", "fig10.png", "fig11.png", "fig12.png",
-                            "fig13.png")
+                            "fig13.png", "fig13-packed.png")
 
 Claim = dict[str, Any]
 

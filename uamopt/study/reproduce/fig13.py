@@ -46,7 +46,32 @@ def fig13_fleet(sc: Scenario, n: int, seed: int) -> tuple[list[dict[str, Any]], 
     return out, max(sc.airspace.x_max_m, last + run_out)
 
 
-def write_fig13_study(sc: Scenario, folder: Path, profile: Profile, seed: int) -> Path:
+#: Fig. 13 geometries: "paper" (N per layer uniformly in [0, 2000] m, starting in conflict
+#: where they must: the paper's experiment), "packed" (our second reading, packed at no less
+#: than 1.1 d_safe in a lengthened airspace: conflict-free starts, see the package docstring).
+FIG13_GEOMETRIES = ("paper", "packed")
+PAPER_RANGE_M = (0.0, 2000.0)  # the paper's placement range for Fig. 13
+
+
+def fig13_aircraft(sc: Scenario, n: int, seed: int, geometry: str) -> tuple[dict[str, Any], float]:
+    """``[aircraft]`` table and airspace end [m] of one Fig. 13 instance."""
+    if geometry == "packed":
+        ac, x_max = fig13_fleet(sc, n, seed)
+        return {"list": ac}, x_max
+    if geometry != "paper":
+        raise ValueError(f"unknown Fig. 13 geometry {geometry!r}; known: {FIG13_GEOMETRIES}")
+    g = sc.aircraft.generator
+    layers = list(g.layers) if g is not None else [1, 2]
+    base_last = (g.x0_m + (g.n_per_layer - 1) * g.spacing_m) if g is not None else 650.0
+    run_out = sc.airspace.x_max_m - base_last  # the paper's 1350 m after the last aircraft
+    return ({"allow_start_in_conflict": True,
+             "generator": {"placement": "uniform", "range_m": list(PAPER_RANGE_M),
+                           "n_per_layer": int(n), "layers": layers, "seed": int(seed)}},
+            max(sc.airspace.x_max_m, PAPER_RANGE_M[1] + run_out))
+
+
+def write_fig13_study(sc: Scenario, folder: Path, profile: Profile, seed: int,
+                      geometry: str = "packed") -> Path:
     """Write the Fig. 13 study (instances and study file) into ``folder``; returns the
     study file. Deterministic bytes, so a re-run finds the same study identity."""
     inst_dir = folder / "instances"
@@ -54,8 +79,7 @@ def write_fig13_study(sc: Scenario, folder: Path, profile: Profile, seed: int) -
     for n in profile.fig13_sizes:
         for s in range(seed, seed + profile.fig13_seeds):
             data = instance_mapping(sc)
-            ac, x_max = fig13_fleet(sc, n, s)
-            data["aircraft"] = {"list": ac}
+            data["aircraft"], x_max = fig13_aircraft(sc, n, s, geometry)
             data["airspace"] = {**data["airspace"], "x_max_m": float(x_max)}
             data["time"] = {**data["time"], "duration_s": float(profile.fig13_flight_s)}
             data["name"] = f"fig13-n{n}-s{s}"
@@ -66,7 +90,7 @@ def write_fig13_study(sc: Scenario, folder: Path, profile: Profile, seed: int) -
             if not path.is_file() or path.read_text(encoding="utf-8") != text:
                 atomic_write_text(path, text)
             labels.append(label)
-    study = (f'schema = "uamopt.study/1"\nname = "fig13-{profile.name}"\n'
+    study = (f'schema = "uamopt.study/1"\nname = "fig13-{geometry}-{profile.name}"\n'
              f'description = "Fig. 13: IPR vs t_dur per fleet size, with and without layer '
              f'switching"\nkind = "simulate"\ninstances = {value(labels)}\n'
              f'seeds = [{int(seed)}]\nbackends = [{json.dumps(profile.planner)}]\n\n[grid]\n'
@@ -78,10 +102,12 @@ def write_fig13_study(sc: Scenario, folder: Path, profile: Profile, seed: int) -
 
 
 def run_fig13(sc: Scenario, folder: Path, profile: Profile, seed: int, *,
-              workers: int | None, progress: bool) -> dict[tuple[int, bool], dict[str, Any]]:
-    """Run (or resume) the Fig. 13 study; returns pooled results per (N, switching):
-    ``n_conflicts``, ``ipr`` {t_dur: IPR}, ``t_dur_ipr1_s``, ``per_seed`` t_dur values."""
-    study = load_study(write_fig13_study(sc, folder, profile, seed))
+              workers: int | None, progress: bool, geometry: str = "packed"
+              ) -> dict[tuple[int, bool], dict[str, Any]]:
+    """Run (or resume) the Fig. 13 study on ``geometry`` (:data:`FIG13_GEOMETRIES`);
+    returns pooled results per (N, switching): ``n_conflicts``, ``ipr`` {t_dur: IPR},
+    ``t_dur_ipr1_s``, ``per_seed`` t_dur values."""
+    study = load_study(write_fig13_study(sc, folder, profile, seed, geometry))
     res_dir = folder / "results"
     run(study, res_dir, workers=workers, progress=progress)
     recs = load_done(res_dir, expand(study))
@@ -110,6 +136,17 @@ def run_fig13(sc: Scenario, folder: Path, profile: Profile, seed: int, *,
                                                                    key=lambda kv: float(kv[0]))}
         p["t_dur_ipr1_s"] = round(max(p["per_seed"]), 6)
     return pooled
+
+
+def fig13_table(pooled: dict[tuple[int, bool], dict[str, Any]]) -> list[str]:
+    """Markdown rows: t_dur(IPR=1), conflicts and switches per N, with / without switching."""
+    lines = ["| N per layer | t_dur(IPR=1) with switching [s] | without [s] | conflicts with / "
+             "without | switches started |", "|---|---|---|---|---|"]
+    for n in sorted({n for n, _ in pooled}):
+        w, wo = pooled[(n, True)], pooled[(n, False)]
+        lines.append(f"| {n} | {w['t_dur_ipr1_s']:.1f} | {wo['t_dur_ipr1_s']:.1f} | "
+                     f"{w['n_conflicts']} / {wo['n_conflicts']} | {w['switches']} |")
+    return lines
 
 
 def fig13_claims(pooled: dict[tuple[int, bool], dict[str, Any]]) -> list[Claim]:
