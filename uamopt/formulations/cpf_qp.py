@@ -752,6 +752,8 @@ def build(scenario: Any) -> CpfQp:
     horizon = check_horizon(table["horizon_steps"]) if "horizon_steps" in table else None
     x, layer, speed = scenario.initial_aircraft()
     m = x.size
+    if m == 0:
+        raise InputError("no aircraft: the CPF QP needs at least one", field="aircraft")
     h = np.asarray(scenario.layers.heights_m, dtype=float)[layer]
     h = h + (per_aircraft(table["height_offset_m"], m, "height_offset_m")
              if "height_offset_m" in table else 0.0)
