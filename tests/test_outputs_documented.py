@@ -35,6 +35,23 @@ list = [
 ]
 """
 SHORT = 'schema = "uamopt.problem/1"\n[time]\nduration_s = 4.0\n'
+# Overcrowded start with the assignment policy: decisions, 3-D conflicts with switchers.
+CROWDED = """schema = "uamopt.problem/1"
+name = "dictionary-crowded"
+[time]
+duration_s = 4.0
+[airspace]
+x_max_m = 4000.0
+[layer_switching]
+policy = "assignment"
+assignment_horizon_s = 3.0
+[aircraft]
+allow_start_in_conflict = true
+[aircraft.generator]
+placement = "uniform"
+n_per_layer = 8
+seed = 1
+"""
 STUDY = """schema = "uamopt.study/1"
 name = "dictionary"
 kind = "solve"
@@ -65,10 +82,15 @@ def outputs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     _run("delay-bounds", "--out", "delay-bounds", "--quick", cwd=d)
     _run("slots", "short.toml", "--out", "slots", "--backends", "pso,lattice", "--quick", cwd=d)
     _run("study", "study.toml", "--out", "study", "--workers", "1", "--no-progress", cwd=d)
+    (d / "crowded.toml").write_text(CROWDED)
+    _run("simulate", "crowded.toml", "--out", "crowded", "--no-progress", "--planner", "none",
+         cwd=d)
+    _run("switching", "crowded.toml", "--out", "switching", "--quick", "--every", "2", cwd=d)
     return d
 
 
-@pytest.mark.parametrize("command", ["simulate", "channel", "delay-bounds", "slots", "study"])
+@pytest.mark.parametrize("command", ["simulate", "channel", "delay-bounds", "slots", "study",
+                                     "crowded", "switching"])
 def test_every_written_column_is_documented(outputs: Path, command: str) -> None:
     out = outputs / command
     tables = [f for f in out.rglob("*") if f.suffix in (".csv", ".json", ".jsonl")]
