@@ -13,7 +13,7 @@ import math
 from collections import defaultdict
 
 import pytest
-from uamopt.sim_report import write_simulation
+from uamopt.report.simulate import write_simulation
 
 from uamopt.scenario import Scenario
 
