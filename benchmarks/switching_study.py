@@ -59,8 +59,7 @@ def event_episodes(log) -> list[tuple[int, int, int]]:
 
 def run_one(args) -> dict:
     n, seed, policy, duration_s, planner = args
-    from uamopt.sim import metrics
-    from uamopt.sim import Simulator
+    from uamopt.sim import Simulator, metrics
 
     sc = scenario(n, seed, policy, duration_s)
     log = Simulator(sc, planner=planner, seed=seed).run()

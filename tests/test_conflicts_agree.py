@@ -13,8 +13,8 @@ import math
 from collections import defaultdict
 
 import pytest
-from uamopt.report.simulate import write_simulation
 
+from uamopt.report.simulate import write_simulation
 from uamopt.scenario import Scenario
 
 

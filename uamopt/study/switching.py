@@ -50,8 +50,7 @@ def _with_policy(sc, policy: str, duration_s: float | None = None):
 
 def _fork(sc, state, policy: str, horizon_s: float, seed: int, sim_policy: str,
           candidates: np.ndarray) -> dict[str, Any]:
-    from uamopt.sim import metrics
-    from uamopt.sim import Simulator
+    from uamopt.sim import Simulator, metrics
 
     sim = Simulator(_with_policy(sc, policy, horizon_s), planner="none", policy=sim_policy,
                     seed=seed)
