@@ -56,6 +56,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
+from uamopt.errors import InputError
 from uamopt.formulations.problem import check_horizon, check_keys, per_aircraft
 from uamopt.params import safety_params
 from uamopt.physics.safety import horizontal_safe_distance, layer_neighbours
