@@ -69,7 +69,7 @@ def run_one(args) -> dict:
     mine = sorted((e["code"], e["start"], e["n_samples"]) for e in metrics.episodes(codes, log.dt_s))
     dec = [e for e in log.events if e["type"] == "decision"]
     return dict(n=n, seed=seed, policy=policy, t_dur_ipr1_s=m["t_dur_ipr1_s"],
-                total_conflict_time_s=m["total_conflict_time_s"], n_conflicts=m["n_conflicts"],
+                total_conflict_s=m["total_conflict_s"], n_conflicts=m["n_conflicts"],
                 min_sep_3d_m=m["min_separation_3d_m"],
                 min_sep_3d_switching_m=m["min_separation_3d_switching_m"],
                 n_switches=m["n_layer_switches_started"],
@@ -101,7 +101,7 @@ def table(runs: list[dict]) -> str:
             solve = f"{np.median(ms):.1f} / {max(ms):.1f}" if ms else "–"
             lines.append(
                 f"| {n} | {p} | {max(td):.1f} | {np.median(td):.1f} | "
-                f"{np.mean([r['total_conflict_time_s'] for r in rs]):.1f} | "
+                f"{np.mean([r['total_conflict_s'] for r in rs]):.1f} | "
                 f"{_min([r['min_sep_3d_m'] for r in rs]):.1f} | "
                 f"{'–' if sw is None else f'{sw:.1f}'} | "
                 f"{np.mean([r['n_switches'] for r in rs]):.1f} | "

@@ -92,4 +92,4 @@ def test_metrics_events_trajectories_agree(tmp_path, seed):
     assert m["n_conflicts"] == len(want)
     assert m["n_conflicts_open_at_end"] == sum(o for *_, o in want)
     assert m["t_dur_ipr1_s"] == pytest.approx(max(dur))
-    assert m["total_conflict_time_s"] == pytest.approx(sum(dur))
+    assert m["total_conflict_s"] == pytest.approx(sum(dur))

@@ -65,7 +65,7 @@ def _fork(sc, state, policy: str, horizon_s: float, seed: int, sim_policy: str,
     mine[candidates] = True
     cand_s = sum(log.dt_s for c in codes for code in c.tolist()
                  if mine[code // n] or mine[code % n])
-    return dict(candidate_conflict_s=float(cand_s), total_conflict_s=m["total_conflict_time_s"],
+    return dict(candidate_conflict_s=float(cand_s), total_conflict_s=m["total_conflict_s"],
                 min_sep_3d_m=m["min_separation_3d_m"], switches=m["n_layer_switches_started"])
 
 
