@@ -33,7 +33,7 @@ def is_temp(path: Path) -> bool:
         name.startswith(".") and name.count(".") >= 3)
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
+def atomic_write(path: Path, write: Callable[[Path], object]) -> Path:
     """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it into place.
 
     For writers that want a file name (``numpy.savetxt``, matplotlib animations).

@@ -37,10 +37,16 @@ def channel_params_from(scenario: Any) -> ch.ChannelParams:
         n_elements=int(r.n_elements),
         wavelength_m=r.wavelength_m,
         spacing_m=r.spacing_m,
-        bs_position=tuple(float(v) for v in scenario.base_station.position_m),
+        bs_position=point_xy(scenario.base_station.position_m),
         min_distance_m=c.min_distance_m,
         direct_link_extra_loss_db=c.direct_link_extra_loss_db,
     )
+
+
+def point_xy(point: Any) -> tuple[float, float]:
+    """A validated ``Point`` (x, y) [m] as two floats."""
+    x, y = point
+    return float(x), float(y)
 
 
 def safety_params(scenario: Any) -> dict[str, float]:
@@ -56,7 +62,7 @@ def interferer_from(scenario: Any) -> ch.Interferer | None:
     i = scenario.interference
     if i is None:
         return None
-    return ch.Interferer(position=tuple(float(v) for v in i.position_m), power_dbm=i.power_dbm)
+    return ch.Interferer(position=point_xy(i.position_m), power_dbm=i.power_dbm)
 
 
 def d_safe_of(speed_mps: NDArray[np.float64], scenario: Any) -> NDArray[np.float64]:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Final, Literal
 
 from pydantic import (
     BaseModel,
@@ -30,7 +30,7 @@ from pydantic import (
 from uamopt._toml import field_path, input_error, read_toml, require_schema, shown
 from uamopt.errors import InputError
 
-SCHEMA = "uamopt.problem/1"
+SCHEMA: Final = "uamopt.problem/1"
 SPEED_OF_LIGHT_MPS = 299_792_458.0
 
 # --------------------------------------------------------------- numbers and limits
@@ -452,8 +452,10 @@ class Scenario(_Section):
     @model_validator(mode="after")
     def _cross(self) -> Scenario:
         n_layers = len(self.layers.heights_m)
-        n_aircraft = (len(self.aircraft.list) if self.aircraft.list is not None else
-                      self.aircraft.generator.n_per_layer * len(self.aircraft.generator.layers))
+        fleet, gen = self.aircraft.list, self.aircraft.generator
+        # Aircraft's own validator has required exactly one of list / generator
+        n_aircraft = (len(fleet) if fleet is not None else
+                      gen.n_per_layer * len(gen.layers) if gen is not None else 0)
         if n_aircraft > MAX_AIRCRAFT:
             raise ValueError(f"aircraft: {n_aircraft:,} aircraft, above the limit of "
                              f"{MAX_AIRCRAFT:,} (docs/limits.md)")

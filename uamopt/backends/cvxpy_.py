@@ -39,7 +39,7 @@ def map_status(status: str | None) -> Status:
         cp.USER_LIMIT: Status.ITERATION_LIMIT,
         cp.SOLVER_ERROR: Status.ERROR,
     }
-    return table.get(status, Status.ERROR)
+    return Status.ERROR if status is None else table.get(status, Status.ERROR)
 
 
 class _Generic:

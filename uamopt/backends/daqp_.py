@@ -135,7 +135,7 @@ class _Solver:
         self.st, self.s = st, s
         self.c = _Counts()
         self.status: list[Status] = []
-        self._w = np.random.default_rng(7).uniform(1.0, 2.0, st.ws.shape[1])
+        self._w = np.random.default_rng(7).uniform(1.0, 2.0, size=(st.ws.shape[1],))
 
     def kkt(self, pat: Any, w: np.ndarray) -> Any:
         key = w.tobytes()

@@ -135,7 +135,7 @@ def accepted(backend: Any, settings: dict[str, Any] | None = None) -> dict[str, 
     names = set(backend.defaults) | set(_module_extras(backend)) | set(rules)
     out = {n: rules.get(n, _by_default(backend.defaults.get(n))) for n in sorted(names)}
     if backend.name == "ipopt":
-        out["linear_solver"] = Literal[ipopt_linear_solvers()]  # type: ignore[valid-type]
+        out["linear_solver"] = Literal[ipopt_linear_solvers()]
     if backend.name == "cvxpy":
 
         solver = (settings or {}).get("solver", backend.defaults.get("solver", ""))

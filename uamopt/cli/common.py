@@ -55,12 +55,12 @@ def configure_logging(*, quiet: bool = False, verbose: int = 0) -> None:
     log = logging.getLogger("uamopt")
     log.setLevel(level)
     if not any(getattr(h, "_uamopt", False) for h in log.handlers):
-        h = logging.StreamHandler(sys.stderr)
-        h.setFormatter(logging.Formatter("uamopt: %(message)s"))
-        h._uamopt = True  # type: ignore[attr-defined]
-        log.addHandler(h)
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("uamopt: %(message)s"))
+        handler._uamopt = True  # type: ignore[attr-defined]
+        log.addHandler(handler)
     for h in log.handlers:
-        if getattr(h, "_uamopt", False):
+        if isinstance(h, logging.StreamHandler) and getattr(h, "_uamopt", False):
             h.stream = sys.stderr  # a test runner may have swapped stderr since
     log.propagate = False
 

@@ -226,7 +226,7 @@ class Planner:
             t_solve += time.perf_counter() - t0
             statuses[status] = statuses.get(status, 0) + 1
             who = [k] if fixed else [i, k]
-            if ok:
+            if ok and res is not None:
                 x = np.asarray(res.x, dtype=float).ravel()
                 obj += float(res.fun)
                 tol = 1e-6

@@ -40,6 +40,7 @@ from uamopt.formulations.problem import check_horizon, check_keys, per_aircraft
 from uamopt.params import channel_params_from as channel_params
 from uamopt.params import safety_params
 from uamopt.physics import channel as chan
+from uamopt.physics.channel import ChannelParams
 from uamopt.physics.safety import horizontal_safe_distance
 from uamopt.scenario import Int, NonNegFloat, check
 
@@ -111,7 +112,20 @@ def weight(table: dict[str, Any], key: str, default: float) -> float:
     return float(check(NonNegFloat, table.get(key, default), f"problem.{key}"))
 
 
-def shared_params(model: Any, scenario: Any, table: dict[str, Any]) -> None:
+class SharedParams:
+    """The parameters P2 and P3 share (set by :func:`shared_params`)."""
+
+    dt: float
+    w1: float
+    w2: float
+    w3: float
+    a_max: float
+    v_max: float
+    safety: dict[str, float]
+    chan: ChannelParams
+
+
+def shared_params(model: SharedParams, scenario: Any, table: dict[str, Any]) -> None:
     """Set what P2 and P3 share: ``dt``, the weights ``w1, w2, w3`` (defaults
     cpf.w_attr, cpf.w_stab, 0.01), ``a_max``, ``v_max``, ``safety`` and ``chan``."""
     model.dt = float(scenario.time.dt_s)
@@ -131,7 +145,7 @@ def dsafe(speed: Any, safety: dict[str, float]) -> Any:
     return (B - b) / (2 * B * b) * speed**2 + speed * (t1 + t2)
 
 
-class P2Model:
+class P2Model(SharedParams):
     """P2 as a CasADi NLP; :meth:`casadi_nlp` gives the problem, :meth:`evaluate` the
     model's own numpy check (written from physics, not from the CasADi graph)."""
 

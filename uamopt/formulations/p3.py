@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from uamopt.errors import InputError
 from uamopt.formulations.p2 import (
+    SharedParams,
     capacity_mbps,
     capacity_mbps_casadi,
     check_pairs,
@@ -61,7 +62,7 @@ PROBLEM_KEYS = {
 FloatArray = NDArray[np.float64]
 
 
-class P3Model:
+class P3Model(SharedParams):
     """P3 for one aircraft and one slot. ``x = (a_x, a_y)`` [m/s^2]."""
 
     family = "p3"

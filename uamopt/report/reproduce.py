@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from uamopt.io import atomic_write_csv, atomic_write_json, atomic_write_text
+from uamopt.params import point_xy
 from uamopt.report import figures
 from uamopt.report.delay import write_delay_bounds
 from uamopt.scenario import Scenario
@@ -217,13 +218,14 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
               prof.flight_s, nw)
     flights = fly(sc, jobs, duration_s=prof.flight_s, planner=prof.planner, workers=nw)
     jam = config_scenario(sc, "interference").interference
+    assert jam is not None  # the "interference" configuration always has an interferer
     timing["fig9-12 flights"] = time.perf_counter() - t0
     rows = [(c, s, float(t), _fmt_rate(r)) for c in CONFIGS for s in SCHEMES
             for t, r in zip(flights[(c, s, seed)].t_s, fleet_rate(flights[(c, s, seed)]),
                             strict=True)]
     files = {"fig9_rates": atomic_write_csv(out / "fig9_rates.csv",
                                             ["case", "scheme", "t_s", "mean_rate_mbps"], rows)}
-    claims += fig9_claims(flights, seed, tuple(jam.position_m))
+    claims += fig9_claims(flights, seed, point_xy(jam.position_m))
     claims += fig10_claims(flights, seeds)
     main = flights[("airborne", DEFAULT_SCHEME, seed)]
     claims += fig11_claims(main, [flights[("airborne", DEFAULT_SCHEME, s)] for s in seeds],

@@ -147,7 +147,7 @@ def _animation(log, sc, out: Path, max_frames: int = 120) -> Path:
         carriers[srv[srv < log.n_aircraft]] = True
         sc_pts.set_offsets(log.pos[k][a])
         color = np.where(carriers[a], "tab:green", "tab:blue")
-        sc_pts.set_color(np.where(log.sw_state[k][a] == SWITCHING, "tab:red", color))
+        sc_pts.set_color(np.where(log.sw_state[k][a] == SWITCHING, "tab:red", color).tolist())
         txt.set_text(f"t = {log.t_s[k]:.1f} s")
         return sc_pts, txt
 

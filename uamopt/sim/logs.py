@@ -78,7 +78,7 @@ class SimLog:
         def i(*shape: int) -> NDArray[np.int64]:
             return np.zeros((t, *shape), dtype=np.int64)
 
-        return cls(dt_s=dt_s, t_s=np.arange(t) * dt_s, pos=f(n, 2), vel=f(n, 2), accel=f(n, 2),
+        return cls(dt_s=dt_s, t_s=np.asarray(np.arange(t) * dt_s, dtype=np.float64), pos=f(n, 2), vel=f(n, 2), accel=f(n, 2),
                    force=f(n, 2), force_goal=f(n, 2), fields=f(n, 5), layer=i(n),
                    sw_state=i(n), target=i(n), server=i(n), active=np.zeros((t, n), bool),
                    d_safe=f(n), goal=f(n, 2), rate_bps=f(n), c_vert_s=float(c_vert_s),

@@ -320,6 +320,7 @@ class _Recorder:
         out = self._plan(st, t_s)
         pl = self.sim.planner
         from uamopt.control.planner import STATIONARY
+        from uamopt.params import point_xy
 
         x_max = self.sc.airspace.x_max_m
         # the instances are the models the planner solved (pairs whose goals stand are
@@ -327,7 +328,7 @@ class _Recorder:
         for m in list(self._solved):
             k = int(np.flatnonzero(st.pos[:, 0] == m.x_now[1])[0])
             i = int(st.server[k])
-            ris = (tuple(map(float, self.sc.ris.stationary_position_m)) if i == STATIONARY
+            ris = (point_xy(self.sc.ris.stationary_position_m) if i == STATIONARY
                    else (float(st.pos[i, 0]), float(st.pos[i, 1])))
             cont = [float(c) if np.isfinite(c) else None for c in m.continuation]
             inst = P4Instance(slot=st.step // self.chi, step=int(st.step), t_s=float(t_s),
@@ -606,7 +607,7 @@ def performance_profile(rows: Sequence[dict[str, Any]], kind: str
             labels.append(r["backend"])
         t = max(float(r["solve_time_s"]), 1e-9) if r["success"] else math.inf
         inst[_instance_key(r)][r["backend"]] = t
-    ratios = {b: [] for b in labels}
+    ratios: dict[str, list[float]] = {b: [] for b in labels}
     for times in inst.values():
         best = min(times.values())
         for b in labels:
@@ -614,9 +615,9 @@ def performance_profile(rows: Sequence[dict[str, Any]], kind: str
             ratios[b].append(t / best if np.isfinite(best) and np.isfinite(t) else math.inf)
     finite = sorted({x for v in ratios.values() for x in v if np.isfinite(x)} | {1.0})
     tau = np.asarray(finite, dtype=float)
-    out = {}
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for b in labels:
-        r = np.sort(np.asarray(ratios[b], dtype=float))
-        rho = np.searchsorted(r, tau, side="right") / max(len(r), 1)
+        rb = np.sort(np.asarray(ratios[b], dtype=float))
+        rho = np.searchsorted(rb, tau, side="right") / max(len(rb), 1)
         out[b] = (tau, rho)
     return out

@@ -41,7 +41,7 @@ import types
 import typing
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Final, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -50,7 +50,7 @@ from uamopt._toml import input_error, read_toml, require_schema
 from uamopt.errors import InputError
 from uamopt.scenario import PosInt, Seed
 
-STUDY_SCHEMA = "uamopt.study/1"
+STUDY_SCHEMA: Final = "uamopt.study/1"
 Kind = Literal["solve", "simulate", "channel"]
 # Fields that identify an instance rather than parameterise it: sweeping them is a mistake.
 _NOT_SWEEPABLE = {"schema", "family", "preset"}

@@ -68,15 +68,15 @@ def claim(claim: str, paper: Any, measured: Any, holds: bool, why: str) -> Claim
 
 
 # --------------------------------------------------------------------- scenarios
-def override(sc: Scenario, **sections: dict[str, Any]) -> Scenario:
+def override(sc: Scenario, **sections: dict[str, Any] | None) -> Scenario:
     """``sc`` with section fields replaced (validated again)."""
     data = instance_mapping(sc)
     for sec, fields in sections.items():
         if fields is None:
             data.pop(sec, None)
             continue
-        cur = data.get(sec) if isinstance(data.get(sec), dict) else {}
-        data[sec] = {**cur, **fields}
+        cur = data.get(sec)
+        data[sec] = {**(cur if isinstance(cur, dict) else {}), **fields}
     return from_mapping(data, source="reproduce")
 
 
