@@ -170,3 +170,20 @@ def test_write_simulation_files(tmp_path) -> None:
     assert {float(k): v for k, v in mj["ipr"].items()} == m["ipr"]
     assert all(0.0 <= v <= 1.0 for v in mj["ipr"].values())
     assert not list(tmp_path.glob(".*"))  # no temporary files left behind
+    # time stamps are step * dt rounded to 1 ns, without binary noise; docs/outputs.md
+    dt = mj["run"]["dt_s"]
+    records = [json.loads(line) for name in ("events.jsonl", "slots.jsonl")
+               for line in (tmp_path / name).read_text().splitlines()]
+    assert len(records) >= 6
+    for r in records:
+        assert r["t_s"] == float(f"{r['step'] * dt:.9f}"), r
+
+
+def test_time_stamp_removes_binary_noise() -> None:
+    from uamopt.io import time_stamp, time_stamped
+
+    # an exit time of the default flight as the simulator accumulates it (k * dt + dt)
+    assert time_stamp(22.300000000000004) == 22.3
+    assert json.dumps(time_stamped({"t_s": 0.1 + 0.2, "step": 3})) == '{"t_s": 0.3, "step": 3}'
+    assert time_stamp(1234.5678901234) == 1234.567890123  # 1 ns resolution kept
+    assert time_stamped({"step": 3}) == {"step": 3}

@@ -21,6 +21,23 @@ from typing import Any
 
 from uamopt.errors import InputError
 
+# Written time stamps [s] are rounded to 1 ns, so that t = k * dt shows 22.3, not the
+# binary rounding noise 22.300000000000004 (docs/outputs.md); far below any step dt.
+TIME_DECIMALS = 9
+
+
+def time_stamp(t_s: float) -> float:
+    """A time [s] as the writers write it: rounded to :data:`TIME_DECIMALS` decimals."""
+    return round(float(t_s), TIME_DECIMALS)
+
+
+def time_stamped(record: dict[str, Any]) -> dict[str, Any]:
+    """``record`` with its ``t_s`` (if any) rounded by :func:`time_stamp`."""
+    if "t_s" not in record:
+        return record
+    return {**record, "t_s": time_stamp(record["t_s"])}
+
+
 # Temporary files of atomic_write start with this; one left by a kill is not content.
 TEMP_PREFIX = ".uamopt-tmp."
 

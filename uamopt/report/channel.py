@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from uamopt.io import atomic_savefig, atomic_write_csv
+from uamopt.io import atomic_savefig, atomic_write_csv, time_stamp
 from uamopt.scenario import Scenario
 from uamopt.study.channel import CASES, rates_by_case
 
@@ -20,7 +20,7 @@ def write_channel_report(sc: Scenario, out_dir: Path) -> list[Path]:
     for ax, case in zip(axes, CASES):
         series = rates[case]
         names = list(series)
-        rows = zip(t, tracks[case][:, 0], tracks["ac"][:, 0], *(series[n] / 1e6 for n in names))
+        rows = zip(map(time_stamp, t), tracks[case][:, 0], tracks["ac"][:, 0], *(series[n] / 1e6 for n in names))
         written.append(atomic_write_csv(out_dir / f"channel_{case}.csv",
                                         ["t_s", "x_ris_m", "x_aircraft_m", *[f"{n} [Mb/s]" for n in names]],
                                         rows))

@@ -14,7 +14,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from uamopt.io import atomic_write_csv, atomic_write_json, atomic_write_text
+from uamopt.io import atomic_write_csv, atomic_write_json, atomic_write_text, time_stamp
 from uamopt.params import point_xy
 from uamopt.report import figures
 from uamopt.report.delay import write_delay_bounds
@@ -220,7 +220,7 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     jam = config_scenario(sc, "interference").interference
     assert jam is not None  # the "interference" configuration always has an interferer
     timing["fig9-12 flights"] = time.perf_counter() - t0
-    rows = [(c, s, float(t), _fmt_rate(r)) for c in CONFIGS for s in SCHEMES
+    rows = [(c, s, time_stamp(t), _fmt_rate(r)) for c in CONFIGS for s in SCHEMES
             for t, r in zip(flights[(c, s, seed)].t_s, fleet_rate(flights[(c, s, seed)]),
                             strict=True)]
     files = {"fig9_rates": atomic_write_csv(out / "fig9_rates.csv",

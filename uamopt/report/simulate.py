@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from uamopt.fleet import SWITCHING
-from uamopt.io import atomic_write, atomic_write_text, split_timings
+from uamopt.io import atomic_write, atomic_write_text, split_timings, time_stamped
 from uamopt.params import FIELD_NAMES, field_weights
 from uamopt.report import figures
 from uamopt.sim import metrics as metrics_mod
@@ -195,9 +195,9 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     files.append(atomic_write(out / "trajectories.csv", lambda p: np.savetxt(
         p, table, delimiter=",", header=",".join(_CSV_COLS), comments="", fmt=fmt)))
     files.append(atomic_write_text(out / "events.jsonl", "".join(
-        json.dumps(e, default=_json_default) + "\n" for e in log.events)))
+        json.dumps(time_stamped(e), default=_json_default) + "\n" for e in log.events)))
     files.append(atomic_write_text(out / "slots.jsonl", "".join(
-        json.dumps(s, default=_json_default) + "\n" for s in log.slots)))
+        json.dumps(time_stamped(s), default=_json_default) + "\n" for s in log.slots)))
 
     m = metrics_mod.summary(log, a_max=scenario.dynamics.a_max_mps2)
     if planner != "none":

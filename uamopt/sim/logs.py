@@ -78,7 +78,8 @@ class SimLog:
         def i(*shape: int) -> NDArray[np.int64]:
             return np.zeros((t, *shape), dtype=np.int64)
 
-        return cls(dt_s=dt_s, t_s=np.asarray(np.arange(t) * dt_s, dtype=np.float64), pos=f(n, 2), vel=f(n, 2), accel=f(n, 2),
+        t_s = np.asarray(np.arange(t) * dt_s, dtype=np.float64)
+        return cls(dt_s=dt_s, t_s=t_s, pos=f(n, 2), vel=f(n, 2), accel=f(n, 2),
                    force=f(n, 2), force_goal=f(n, 2), fields=f(n, 5), layer=i(n),
                    sw_state=i(n), target=i(n), server=i(n), active=np.zeros((t, n), bool),
                    d_safe=f(n), goal=f(n, 2), rate_bps=f(n), c_vert_s=float(c_vert_s),
@@ -123,11 +124,12 @@ class SimLog:
     def columns(self) -> dict[str, np.ndarray]:
         """One entry per sample and active aircraft, by column (the names and units of
         ``trajectories.csv``, docs/outputs.md; the weighted ``F_total`` is the writer's)."""
+        from uamopt.io import TIME_DECIMALS
         from uamopt.params import FIELD_NAMES
 
         kk, ii = np.nonzero(self.active)
         cols: dict[str, np.ndarray] = {
-            "t_s": np.round(self.t_s[kk], 9), "aircraft": ii,
+            "t_s": np.round(self.t_s[kk], TIME_DECIMALS), "aircraft": ii,
             "x_m": self.pos[kk, ii, 0], "h_m": self.pos[kk, ii, 1],
             "vx_mps": self.vel[kk, ii, 0], "vy_mps": self.vel[kk, ii, 1],
             "ax_mps2": self.accel[kk, ii, 0], "ay_mps2": self.accel[kk, ii, 1],

@@ -62,6 +62,7 @@ import numpy as np
 
 from uamopt._toml import dumps
 from uamopt.errors import InputError
+from uamopt.io import time_stamp
 
 __all__ = [
     "COLUMNS",
@@ -331,7 +332,7 @@ class _Recorder:
             ris = (point_xy(self.sc.ris.stationary_position_m) if i == STATIONARY
                    else (float(st.pos[i, 0]), float(st.pos[i, 1])))
             cont = [float(c) if np.isfinite(c) else None for c in m.continuation]
-            inst = P4Instance(slot=st.step // self.chi, step=int(st.step), t_s=float(t_s),
+            inst = P4Instance(slot=st.step // self.chi, step=int(st.step), t_s=time_stamp(t_s),
                               carrier=i, served=k, ris_xy=ris,
                               ac_xy=(float(st.pos[k, 0]), float(st.pos[k, 1])),
                               horizon_s=float(pl.horizon_s), x_max_m=x_max,
@@ -405,7 +406,7 @@ class _Recorder:
         sc, k, dt = self.sc, int(st.step), self.dt
         batch = _subset_batch(self._batcher._batch(st), idx)
         m_free, m_fix = self._models(idx.size)
-        common = dict(kind="cpf", slot=k, step=k, t_s=k * dt, carrier=-1,
+        common = dict(kind="cpf", slot=k, step=k, t_s=time_stamp(k * dt), carrier=-1,
                       aircraft=";".join(map(str, idx.tolist())), driver=False,
                       capacity_bps=math.nan, deadline_s=dt)
 
