@@ -499,9 +499,9 @@ class Scenario(_Section):
             if len(set(g.layers)) != len(g.layers):
                 raise ValueError("aircraft.generator.layers: a layer is listed twice")
             if g.placement == "uniform":
-                a, b = g.range_m
-                if not lo <= a < b <= hi:
-                    raise ValueError(f"aircraft.generator.range_m: [{a}, {b}] must be an "
+                r_lo, r_hi = g.range_m
+                if not lo <= r_lo < r_hi <= hi:
+                    raise ValueError(f"aircraft.generator.range_m: [{r_lo}, {r_hi}] must be an "
                                      f"increasing range inside the airspace [{lo}, {hi}]")
             else:
                 if g.jitter_m >= g.spacing_m / 2:

@@ -192,8 +192,8 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_x: FloatA,
     if running and n_o:  # options overlapping a running switch of the same corridor: none
         for corr, xl, xh in running:
             upper[C + np.flatnonzero((opt_corridor == corr) & (lo < xh) & (xl < hi))] = 0.0
-    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-    A = sparse.csr_array((vals, (rows, cols)), shape=(r, nv))
+    A = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(r, nv))
     t1 = time.perf_counter()
     res = milp(cost, integrality=np.ones(nv), bounds=Bounds(np.zeros(nv), upper),
                constraints=[LinearConstraint(A, np.concatenate(lb), np.concatenate(ub))],

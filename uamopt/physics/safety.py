@@ -433,8 +433,8 @@ def conflict_pairs(
     _, dv = separation_requirements(p[f], v[f], p[lead], v[lead], dh[f], c_vert, vmin)
     keep = np.abs(h[lead] - h[f]) < dv
     f, lead = f[keep], lead[keep]
-    o = np.lexsort((lead, f))
-    return f[o].astype(np.int64), lead[o].astype(np.int64)
+    order = np.lexsort((lead, f))
+    return f[order].astype(np.int64), lead[order].astype(np.int64)
 
 
 def pair_flags(n: int, f: ArrayLike, lead: ArrayLike) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:

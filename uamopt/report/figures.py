@@ -114,7 +114,7 @@ def conflict_samples(log: Any) -> np.ndarray:
     """``[T, N]`` bool: aircraft in a conflict episode at each sample (from the events)."""
     m = np.zeros(np.asarray(log.active).shape, dtype=bool)
     start: dict[tuple[int, int], int] = {}
-    last = m.shape[0]
+    last = len(m)
     for e in log.events:
         if "leader" not in e:
             continue

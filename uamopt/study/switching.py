@@ -89,7 +89,7 @@ def compare_switching(sc, *, seed: int = 0, every_s: float = 2.0, duration_s: fl
             kept.append((st.step, st.copy(), (pairs[0].copy(), pairs[1].copy(), d_safe.copy())))
         return update(st, front_c, rear_c, rng, t_s, pairs, d_safe)
 
-    sim.switcher.update = capture
+    sim.switcher.update = capture  # type: ignore[method-assign]  # wrapped to keep the states
     sim.run()
     rows = []
     horizon = ref.layer_switching.assignment_horizon_s
