@@ -13,10 +13,15 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from conftest import random_traffic  # noqa: E402 - the one traffic generator
 
 from uamopt import scenario
 from uamopt.backends import get
@@ -25,7 +30,7 @@ from uamopt.formulations import cpf_qp
 
 def traffic(rng: np.random.Generator, scn, m: int) -> cpf_qp.CpfBatch:
     """Separated random traffic in layers 1 and 2 with goals 20-80 m ahead."""
-    return cpf_qp.random_traffic(rng, scn, m, height_sd_m=1.0, speed_sd_mps=3.0,
+    return random_traffic(rng, scn, m, height_sd_m=1.0, speed_sd_mps=3.0,
                                  vy_sd_mps=0.3, goal_ahead_m=(20.0, 80.0), goal_missing=0.0)
 
 

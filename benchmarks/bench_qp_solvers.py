@@ -24,9 +24,14 @@ first-step acceleration difference [m/s^2] and relative objective difference to 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from conftest import random_traffic  # noqa: E402 - the one traffic generator
 
 from uamopt import scenario
 from uamopt.backends import get
@@ -114,7 +119,7 @@ def main() -> None:
     states = {k: [dict() for _ in range(m)] for k in solvers}
     times = {k: [] for k in [*solvers, "daqp backend", "osqp-blocks"]}
     err = {k: 0.0 for k in times}
-    batch = cpf_qp.random_traffic(rng, scn, m, gap_m=(60.0, 250.0))
+    batch = random_traffic(rng, scn, m, gap_m=(60.0, 250.0))
     for step in range(a.steps + 1):
         ref_model = cpf_qp.CpfQp(scn, m)  # a cold reference every step
         for md in (model, ref_model, blocks_model):

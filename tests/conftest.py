@@ -1,11 +1,16 @@
-"""Fixtures shared by the test modules."""
+"""Fixtures and helpers shared by the test modules (and the benchmarks, which import
+:func:`random_traffic` from here)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
+
+from uamopt.formulations.cpf_qp import make_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,3 +37,40 @@ def run_uamopt(*args: object) -> int:
 def uamopt() -> Callable[..., int]:
     """``uamopt("solve", FILE, "--json") -> exit status``; output goes to capsys."""
     return run_uamopt
+
+
+def random_traffic(
+    rng: np.random.Generator,
+    scenario: Any,
+    m: int,
+    *,
+    gap_m: tuple[float, float] = (120.0, 250.0),
+    v_max_mps: float = 70.0,
+    height_sd_m: float = 2.0,
+    speed_sd_mps: float = 5.0,
+    vy_sd_mps: float = 0.5,
+    goal_ahead_m: tuple[float, float] = (10.0, 80.0),
+    goal_missing: float = 0.3,
+) -> Any:
+    """Random traffic for tests and benchmarks: ``m`` aircraft in layers 1 and 2 (a
+    :class:`~uamopt.formulations.cpf_qp.CpfBatch`).
+
+    Same-layer gaps are drawn from ``gap_m`` [m] (below d_safe: conflicts), heights and
+    speeds scatter around the layer's, goals lie ``goal_ahead_m`` ahead and a share
+    ``goal_missing`` of the aircraft has none.
+    """
+    heights = np.asarray(scenario.layers.heights_m)
+    speeds = np.asarray(scenario.layers.speeds_mps)
+    layer = rng.integers(1, 3, m)
+    x = np.zeros(m)
+    for n in (1, 2):
+        idx = np.flatnonzero(layer == n)
+        x[idx] = np.cumsum(rng.uniform(*gap_m, idx.size))
+    pos = np.column_stack([x, heights[layer] + rng.normal(0, height_sd_m, m)])
+    vel = np.column_stack([np.clip(speeds[layer] + rng.normal(0, speed_sd_mps, m), 0, v_max_mps),
+                           rng.normal(0, vy_sd_mps, m)])
+    goal = np.column_stack([x + rng.uniform(*goal_ahead_m, m), heights[layer]])
+    if goal_missing > 0:
+        goal[rng.random(m) < goal_missing] = np.nan
+    return make_batch(pos, vel, layer, goal=goal,
+                      consensus_range_m=scenario.cpf.consensus_range_m)

@@ -220,11 +220,11 @@ def test_capacity_hand_computed():
     assert p.tx_power_w == pytest.approx(1.0)
     for scheme, res in [("continuous", None), ("fixed", None), ("discrete", np.pi / 4)]:
         assert float(ch.data_rate(bs, ris, ac, p, scheme, res)) == pytest.approx(rate, rel=1e-10)
-    assert float(ch.snr(bs, ris, ac, p)) == pytest.approx(snr, rel=1e-10)
+    assert float(ch.evaluate_link(bs, ris, ac, p).sinr) == pytest.approx(snr, rel=1e-10)
     # extra loss on the direct link: only the direct amplitude shrinks (by 10^(-1))
     q = ChannelParams(direct_link_extra_loss_db=20.0)
     snr_q = (0.1 * h_direct + h_ris) ** 2 / noise_w
-    assert float(ch.snr(bs, ris, ac, q)) == pytest.approx(snr_q, rel=1e-10)
+    assert float(ch.evaluate_link(bs, ris, ac, q).sinr) == pytest.approx(snr_q, rel=1e-10)
 
 
 def _flight(x0=0.0, speed=45.0, dt=0.1, t_end=44.4):

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from conftest import random_traffic
 
 from uamopt import scenario
 from uamopt.backends import get
@@ -67,7 +68,7 @@ def test_instances_osqp_equals_clarabel(path):
 
 def _random_batch(rng, scn, m, gap=(120.0, 250.0)):
     """Random traffic in layers 1, 2; same-layer gaps drawn from ``gap`` [m]."""
-    return cpf_qp.random_traffic(rng, scn, m, gap_m=gap)
+    return random_traffic(rng, scn, m, gap_m=gap)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

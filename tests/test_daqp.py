@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import random_traffic
 
 from uamopt import scenario
 from uamopt.backends import get
@@ -40,7 +41,7 @@ def test_random_batches_and_receding_steps(m, gap):
     scn = scenario.default()
     rng = np.random.default_rng(m + int(gap[0]))
     a, b = cpf_qp.CpfQp(scn, m), cpf_qp.CpfQp(scn, m)
-    batch = cpf_qp.random_traffic(rng, scn, m, gap_m=gap)
+    batch = random_traffic(rng, scn, m, gap_m=gap)
     slack = 0.0
     for _ in range(3):
         a.update(batch)
@@ -67,7 +68,7 @@ def test_warm_working_sets_are_reused_and_certified():
     scn = scenario.default()
     rng = np.random.default_rng(5)
     model = cpf_qp.CpfQp(scn, 30)
-    model.update(cpf_qp.random_traffic(rng, scn, 30, gap_m=(60.0, 250.0)))
+    model.update(random_traffic(rng, scn, 30, gap_m=(60.0, 250.0)))
     cold = get("daqp").solve(model, {})
     warm = get("daqp").solve(model, {})
     assert cold.extras["n_daqp"] >= 1
@@ -83,7 +84,7 @@ def test_condensation_reproduces_the_full_space_point():
     scn = scenario.default()
     rng = np.random.default_rng(11)
     model = cpf_qp.CpfQp(scn, 25)
-    model.update(cpf_qp.random_traffic(rng, scn, 25, gap_m=(60.0, 250.0)))
+    model.update(random_traffic(rng, scn, 25, gap_m=(60.0, 250.0)))
     ref = get("osqp").solve(model, HIGH)
     cond = CondensedCpf(model)
     groups = cond.refresh()

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import random_traffic
 
 from uamopt import scenario
 from uamopt.backends import get
@@ -18,7 +19,7 @@ HIGH = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 200000}
 
 
 def _random_batch(rng, scn, m):
-    return cpf_qp.random_traffic(rng, scn, m, gap_m=(60.0, 250.0), v_max_mps=65.0,
+    return random_traffic(rng, scn, m, gap_m=(60.0, 250.0), v_max_mps=65.0,
                                  goal_missing=0.0)  # some pairs in conflict
 
 

@@ -95,7 +95,6 @@ def test_deb_rules() -> None:
     f = np.array([5.0, 1.0, 0.0, 0.0])
     v = np.array([0.0, 0.0, 2.0, 1.0])
     # feasible beats infeasible; feasible by objective; infeasible by violation
-    assert pso_._better(f[[0]], v[[0]], f[[2]], v[[2]])[0]
-    assert pso_._better(f[[1]], v[[1]], f[[0]], v[[0]])[0]
-    assert pso_._better(f[[3]], v[[3]], f[[2]], v[[2]])[0]
-    assert pso_._best(f, v) == 1
+    k = pso_._keys(f, v)  # the key the swarm compares with
+    assert k[0] < k[2] and k[1] < k[0] and k[3] < k[2]
+    assert int(k.argmin()) == 1

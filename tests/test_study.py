@@ -21,7 +21,6 @@ import pytest
 from uamopt.cli.study import run_study
 from uamopt.errors import InputError
 from uamopt.study import TIMING_COLUMNS, expand, load_study, run
-from uamopt.study.kinds import CASE_DELAY_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,13 +106,32 @@ def test_every_study_file_loads() -> None:
 
 
 # ---------------------------------------------------------------- kill and resume
+SLOW_CASES = """
+import functools, time
+import uamopt.study.kinds as kinds
+import uamopt.study.sweep as sweep
+_run = kinds.run_case
+@functools.wraps(_run)  # same name: pickled by reference, found again in the workers
+def run_case(case):
+    time.sleep(0.8)
+    return _run(case)
+kinds.run_case = sweep.run_case = run_case
+"""
+
+
 def test_killed_study_resumes_without_recomputing(tmp_path: Path,
                                                   reference: tuple[Path, Path]) -> None:
     f = write_study(tmp_path / "spec")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "uamopt.cli", "study", str(f), "--out", str(out),
            "--workers", "2", "--no-progress"]
-    env = {**os.environ, CASE_DELAY_ENV: "0.8"}  # slow cases so the kill lands mid-run
+    # Slow cases so that the kill lands mid-run: a sitecustomize (run by the command and by
+    # every spawned worker) wraps the case runner with a sleep; the library has no hook.
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(SLOW_CASES)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(hook), *filter(None, [os.environ.get("PYTHONPATH")])])}
     proc = subprocess.Popen(cmd, env=env, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     cases = out / "cases"

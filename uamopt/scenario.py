@@ -1,5 +1,8 @@
 """Typed, validated scenario / instance schema and its TOML loader.
 
+Size: over 500 lines on purpose: every section of an instance file is here, so one
+module is the whole data dictionary of the input (and ``uamopt schema`` its export).
+
 One schema (``schema = "uamopt.problem/1"``) covers every instance file. The
 defaults of the models below *are* the ``paper`` preset: Table I of the paper with
 the corrections recorded in ``docs/assumptions.md`` (30 dBm not 300 dBm, noise as a
@@ -418,7 +421,10 @@ class Netcalc(_Section):
 
 
 # -------------------------------------------------------------------------- scenario
-Family = Literal["scenario", "p1", "p2", "p3", "p4", "cpf_qp", "netcalc"]
+#: The families with an optimisation model (one module each in uamopt.formulations):
+#: the one list every other part derives from.
+OPTIMISATION_FAMILIES: tuple[str, ...] = ("p1", "p2", "p3", "p4", "cpf_qp")
+Family = Literal[("scenario", *OPTIMISATION_FAMILIES, "netcalc")]
 
 
 class Scenario(_Section):

@@ -6,6 +6,7 @@ problem families it can solve. Register with :func:`register`; look up with :fun
 
 from __future__ import annotations
 
+import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import import_module
@@ -27,9 +28,10 @@ class Backend:
 
 
 _REGISTRY: dict[str, Backend] = {}
-# Modules that register backends on import; imported lazily so that `uamopt --help`
+# Every module of this package whose name ends in "_" registers one backend on import
+# (adding a backend is adding such a file). Imported lazily, so that `uamopt --help`
 # does not pay for CasADi and CVXPY.
-_MODULES = ("ipopt_", "osqp_", "osqp_blocks_", "cvxpy_", "pso_", "lattice_", "daqp_")
+_MODULES = tuple(m.name for m in pkgutil.iter_modules(__path__) if m.name.endswith("_"))
 
 
 def register(backend: Backend) -> Backend:
@@ -39,11 +41,7 @@ def register(backend: Backend) -> Backend:
 
 def _load_all() -> None:
     for mod in _MODULES:
-        try:
-            import_module(f"uamopt.backends.{mod}")
-        except ModuleNotFoundError as exc:  # a backend module not written yet
-            if exc.name != f"uamopt.backends.{mod}":
-                raise
+        import_module(f"uamopt.backends.{mod}")
 
 
 def names() -> list[str]:

@@ -76,16 +76,6 @@ def _keys(f: Any, v: Any) -> np.ndarray:
     return _key_into(np.empty(f.shape, dtype=complex), f, v)
 
 
-def _better(fa, va, fb, vb) -> np.ndarray:
-    """a strictly better than b, elementwise, by Deb's rules."""
-    return _keys(fa, va) < _keys(fb, vb)
-
-
-def _best(f: np.ndarray, v: np.ndarray) -> int:
-    """Index of the best point by Deb's rules (the first of equals)."""
-    return int(_keys(f, v).argmin())
-
-
 def minimize(evaluate_batch, lower, upper, settings: dict[str, Any] | None = None,
              x0: np.ndarray | None = None) -> dict[str, Any]:
     """The swarm itself on a batched function; returns x, fun, violation, history."""

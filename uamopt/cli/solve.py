@@ -11,7 +11,7 @@ crash); bad input (unknown solver, bad profile, bad file) raises
 
 ``--solver`` takes a backend name (its defaults), a profile name from ``solvers/`` or
 a path to a profile ``.toml`` (:func:`uamopt.backends.profiles.resolve`). Without it the
-family's default is used (:data:`DEFAULT_SOLVER`).
+family's default is used (``DEFAULT_BACKEND`` of its formulation module).
 """
 
 from __future__ import annotations
@@ -30,9 +30,6 @@ from uamopt.cli.common import EXIT_FAILED, EXIT_OK
 from uamopt.errors import InputError
 from uamopt.io import stdout_to_stderr
 from uamopt.result import FEAS_TOL, Result, finalize
-
-DEFAULT_SOLVER = {"p1": "ipopt", "p2": "ipopt", "p3": "ipopt", "p4": "lattice",
-                  "cpf_qp": "osqp"}
 
 
 def _jsonable(v: Any) -> Any:
@@ -80,7 +77,7 @@ def solve_one(file: str | Path, solver: str | None = None, json_out: bool = Fals
     """``uamopt solve FILE [--solver NAME|PROFILE.toml] [--json]``; returns the exit code."""
     with stdout_to_stderr():  # solver logs (IPOPT print_level, ...) never mix with ours
         sc, model = _load(file)
-        label, res = run(model, solver or DEFAULT_SOLVER.get(sc.family, "ipopt"))
+        label, res = run(model, solver or formulations.default_backend(sc.family))
     row = _row(sc.name, sc.family, label, res, model)
     if json_out:
         print(json.dumps(row, indent=2))

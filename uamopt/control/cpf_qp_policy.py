@@ -62,9 +62,6 @@ class CpfQpPolicy:
         self.fallback = CpfGradientPolicy(scenario)
         self.reference_goals = scenario.planning.goal == "reference"
         self.n_fallbacks = 0
-        self.last_status = ""
-        self.last_solve_time_s = 0.0
-        self.last_extras: dict[str, Any] = {}  # the last solve's Result.extras (benchmarks)
 
     def _batch(self, st):
         from uamopt.formulations.cpf_qp import CpfBatch
@@ -115,11 +112,8 @@ class CpfQpPolicy:
             # judged by its own violation. limit_acceleration() clips what is applied anyway.
             ok = res.max_violation <= self.accept_violation and np.all(np.isfinite(res.x))
             a = self.model.first_accelerations(res.x) if ok else None
-            self.last_status = res.status.value
-            self.last_solve_time_s = res.solve_time_s
-            self.last_extras = res.extras
-        except Exception as exc:  # noqa: BLE001 - one bad step must not stop the flight
-            a, self.last_status = None, f"exception: {exc}"
+        except Exception:  # noqa: BLE001 - one bad step must not stop the flight
+            a = None
         if a is None or not np.all(np.isfinite(a)):
             self.n_fallbacks += 1
             return self.fallback(st, fields)

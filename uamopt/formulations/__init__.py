@@ -1,6 +1,8 @@
 """Explicit models of the paper's problems, one module per problem family.
 
-Each module offers ``build(scenario) -> Model``: the model is built once from a
+The families are :data:`uamopt.scenario.OPTIMISATION_FAMILIES`; the module of family
+``F`` is ``uamopt.formulations.F``. Each module offers ``build(scenario) -> Model`` and
+``DEFAULT_BACKEND`` (the backend ``uamopt solve`` uses without ``--solver``): the model is built once from a
 validated instance (family-specific parameters come from the instance's ``[problem]``
 table) and has its own ``evaluate(x) -> (objective, max_violation)``.
 NLP models also offer ``casadi_nlp()``; QP models offer ``qp()`` (see the modules).
@@ -12,8 +14,14 @@ from importlib import import_module
 from typing import Any
 
 from uamopt.errors import InputError
+from uamopt.scenario import OPTIMISATION_FAMILIES as FAMILIES
 
-FAMILIES = ("p1", "p2", "p3", "p4", "cpf_qp")
+__all__ = ["FAMILIES", "build", "default_backend"]
+
+
+def default_backend(family: str) -> str:
+    """The backend that solves ``family`` when none is named."""
+    return import_module(f"uamopt.formulations.{family}").DEFAULT_BACKEND
 
 
 def build(scenario: Any, source: str | None = None) -> Any:

@@ -1,6 +1,9 @@
 r"""The composite potential field (paper Sec. IV-B, eqs. F_attr ... F_total) as a
 receding-horizon QP, for a whole batch of aircraft at once.
 
+Size: over 500 lines on purpose: the matrix form and the CVXPY statement of the same QP
+must agree row for row, so they live side by side.
+
 Per aircraft, over ``N`` steps of ``dt`` with the exact zero-order-hold double
 integrator (horizontal ``x``, vertical ``h``), decision = accelerations ``a_0..a_{N-1}``
 and the states they produce. Each field becomes a cost on the state it depends on
@@ -60,6 +63,8 @@ from uamopt.errors import InputError
 from uamopt.formulations.problem import check_horizon, check_keys, per_aircraft
 from uamopt.params import safety_params
 from uamopt.physics.safety import horizontal_safe_distance, layer_neighbours
+
+DEFAULT_BACKEND = "osqp"  # what `uamopt solve` uses without --solver
 
 __all__ = [
     "VARS",
@@ -337,7 +342,6 @@ class CpfQp:
         w[_V["egx"]] = w[_V["egh"]] = par.w_goal
         w[_V["ecx"]] = w[_V["ecy"]] = par.w_cons
         w[_V["ax"]] = w[_V["ay"]] = par.w_accel
-        self._wdiag = w
         # Full symmetric P (OSQP takes its upper triangle). Explicit zeros (zero weights)
         # are dropped: the weights are fixed at build time. The comfort term
         # w_d sum_k ||a_k - a_{k-1}||^2 adds 2 w_d (4 w_d for k < N-1: a_k is in two
@@ -768,39 +772,3 @@ def build(scenario: Any) -> CpfQp:
     model.update(make_batch(np.column_stack([x, h]), np.column_stack([speed, vy]), layer,
                             goal=goal, consensus_range_m=scenario.cpf.consensus_range_m))
     return model
-
-
-def random_traffic(
-    rng: np.random.Generator,
-    scenario: Any,
-    m: int,
-    *,
-    gap_m: tuple[float, float] = (120.0, 250.0),
-    v_max_mps: float = 70.0,
-    height_sd_m: float = 2.0,
-    speed_sd_mps: float = 5.0,
-    vy_sd_mps: float = 0.5,
-    goal_ahead_m: tuple[float, float] = (10.0, 80.0),
-    goal_missing: float = 0.3,
-) -> CpfBatch:
-    """Random traffic for tests and benchmarks: ``m`` aircraft in layers 1 and 2.
-
-    Same-layer gaps are drawn from ``gap_m`` [m] (below d_safe: conflicts), heights and
-    speeds scatter around the layer's, goals lie ``goal_ahead_m`` ahead and a share
-    ``goal_missing`` of the aircraft has none.
-    """
-    heights = np.asarray(scenario.layers.heights_m)
-    speeds = np.asarray(scenario.layers.speeds_mps)
-    layer = rng.integers(1, 3, m)
-    x = np.zeros(m)
-    for n in (1, 2):
-        idx = np.flatnonzero(layer == n)
-        x[idx] = np.cumsum(rng.uniform(*gap_m, idx.size))
-    pos = np.column_stack([x, heights[layer] + rng.normal(0, height_sd_m, m)])
-    vel = np.column_stack([np.clip(speeds[layer] + rng.normal(0, speed_sd_mps, m), 0, v_max_mps),
-                           rng.normal(0, vy_sd_mps, m)])
-    goal = np.column_stack([x + rng.uniform(*goal_ahead_m, m), heights[layer]])
-    if goal_missing > 0:
-        goal[rng.random(m) < goal_missing] = np.nan
-    return make_batch(pos, vel, layer, goal=goal,
-                      consensus_range_m=scenario.cpf.consensus_range_m)

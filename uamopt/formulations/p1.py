@@ -38,6 +38,8 @@ from uamopt.physics import channel as ch
 FAMILY = "p1"
 TWO_PI = 2.0 * np.pi
 
+DEFAULT_BACKEND = "ipopt"  # what `uamopt solve` uses without --solver
+
 PROBLEM_KEYS: dict[str, tuple[str, Any]] = {
     "ris_position_m": ("point", (400.0, 100.0)),  # airborne only
     "ac_position_m": ("point", (600.0, 200.0)),

@@ -44,6 +44,8 @@ from uamopt.physics.channel import ChannelParams
 from uamopt.physics.safety import horizontal_safe_distance
 from uamopt.scenario import Int, NonNegFloat, check
 
+DEFAULT_BACKEND = "ipopt"  # what `uamopt solve` uses without --solver
+
 PROBLEM_KEYS = {
     "horizon_steps": "number of steps N (default 10)",
     "w1": "separation-tracking weight [1/m^2] (default cpf.w_attr)",

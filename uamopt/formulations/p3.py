@@ -48,6 +48,8 @@ P_NAMES = ("x", "h", "vx", "vy", "h_n", "v_n", "has_pre", "x_pre", "vx_pre", "ha
            "vy_par")
 _P = {k: j for j, k in enumerate(P_NAMES)}
 
+DEFAULT_BACKEND = "ipopt"  # what `uamopt solve` uses without --solver
+
 PROBLEM_KEYS = {
     "ego": "index of the optimised aircraft in the aircraft list (required)",
     "partner": "index of its RIS partner, or -1 for none (default: rank pairing)",

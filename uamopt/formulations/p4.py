@@ -61,6 +61,8 @@ from uamopt.physics.kinematics import horizontal_accel_bound, reachable_interval
 
 FAMILY = "p4"
 
+DEFAULT_BACKEND = "lattice"  # what `uamopt solve` uses without --solver
+
 #: problem-table keys of a p4 instance file: (kind, default)
 PROBLEM_KEYS: dict[str, tuple[str, Any]] = {
     "ris_x_m": ("float", 400.0),  # RIS carrier now (airborne only)

@@ -1,5 +1,8 @@
 r"""BS -> airborne RIS -> high-layer aircraft channel (paper Sec. IV-A), pure numpy.
 
+Size: over 500 lines on purpose: one paper section (geometry, array response, every
+phase scheme, interference, link budget) that shares one batched geometry object.
+
 Geometry and notation
 ---------------------
 Geometry is 2-D; every position is an array ``[..., 2] = (x_m, h_m)`` and all
@@ -104,7 +107,6 @@ __all__ = [
     "interference_power",
     "evaluate_link",
     "data_rate",
-    "snr",
     "rate_timeseries",
 ]
 
@@ -645,19 +647,6 @@ def data_rate(
 ) -> np.ndarray:
     """Capacity B log2(1 + SINR) [bit/s] for arrays of positions ([..., 2]; bs may be None)."""
     return evaluate_link(bs, ris, ac_k, params, scheme, resolution_rad, interference).rate_bps
-
-
-def snr(
-    bs,
-    ris,
-    ac_k,
-    params: ChannelParams,
-    scheme: str = "continuous",
-    resolution_rad: float | None = None,
-    interference: Interferer | None = None,
-) -> np.ndarray:
-    """Linear SINR (SNR when ``interference`` is None)."""
-    return evaluate_link(bs, ris, ac_k, params, scheme, resolution_rad, interference).sinr
 
 
 def rate_timeseries(

@@ -20,12 +20,15 @@ from uamopt.report import figures
 from uamopt.report.delay import write_delay_bounds
 from uamopt.scenario import Scenario
 from uamopt.scenario import default as default_scenario
-from uamopt.study.reproduce.claims import (
+from uamopt.study.reproduce import (
     fig8_claims,
     fig9_claims,
     fig10_claims,
     fig11_claims,
     fig12_claims,
+    fig13_claims,
+    fly,
+    run_fig13,
 )
 from uamopt.study.reproduce.config import (
     CONFIG_TITLES,
@@ -39,8 +42,8 @@ from uamopt.study.reproduce.config import (
     Profile,
     config_scenario,
 )
-from uamopt.study.reproduce.fig13 import fig13_claims, fig13_table, run_fig13
-from uamopt.study.reproduce.flights import Flight, fleet_rate, fly
+from uamopt.study.reproduce.fig13 import fig13_table
+from uamopt.study.reproduce.flights import Flight, fleet_rate
 from uamopt.study.spec import instance_mapping
 
 _log = logging.getLogger(__name__)

@@ -1,14 +1,9 @@
 """What one case of each study kind computes (``solve``, ``channel``, ``simulate``) and
 the record it leaves. Runs in a worker process (local pool or Dask worker).
-
-Test hook: the environment variable ``UAMOPT_STUDY_CASE_DELAY_S`` (seconds, float)
-makes every case sleep that long before it runs, so a test can kill a study mid-run
-reliably. It changes no result. Not for normal use.
 """
 
 from __future__ import annotations
 
-import os
 import time
 import traceback
 from collections.abc import Callable
@@ -17,7 +12,6 @@ from typing import Any
 from uamopt.study.cases import Case
 
 CASE_SCHEMA = "uamopt.study-case/1"
-CASE_DELAY_ENV = "UAMOPT_STUDY_CASE_DELAY_S"
 CRASHED = "crashed"
 # Columns that measure the machine, not the result: they differ between two runs.
 TIMING_COLUMNS = ("solve_time_s", "wall_time_s")
@@ -29,9 +23,6 @@ def run_case(case: Case) -> dict[str, Any]:
     """Run one case and return its record (never raises: a failure is status 'crashed').
 
     Runs in a worker process (local pool or Dask worker); pure apart from the clock."""
-    delay = os.environ.get(CASE_DELAY_ENV)
-    if delay:
-        time.sleep(float(delay))  # test hook, see the module docstring
     t0 = time.perf_counter()
     try:
         from uamopt import scenario as scenario_mod

@@ -1,5 +1,8 @@
 r"""Per-slot comparison along one simulation: heuristics against formal solvers.
 
+Size: over 500 lines on purpose: the instances, the recorder that sees the flight and
+the summary statistics are one measurement; split, their row formats would drift.
+
 One flight (:class:`uamopt.sim.Simulator`) is flown with a *driver* (small-time-scale
 policy ``gradient`` or ``qp``, large-time-scale planner ``pso`` / ``lattice`` / ``ipopt`` /
 a profile / ``none``). Only the driver moves the aircraft, so every compared method sees

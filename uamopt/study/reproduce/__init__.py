@@ -56,7 +56,7 @@ Profiles
 seed counts and the delay report's ``quick`` flag, never a model parameter.
 """
 
-from uamopt.study.reproduce.claims import (
+from uamopt.study.reproduce.claims import (  # noqa: E501
     fig8_claims,
     fig9_claims,
     fig10_claims,
