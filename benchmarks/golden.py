@@ -69,6 +69,8 @@ WALL_SUFFIX = "_time_s"
 WALL_TEXT = (re.compile(r"claims hold \(\d+ s\)"),)
 RESULT_EXT = {".json", ".jsonl", ".csv", ".txt", ".toml"}
 NOTE_EXT = {".png", ".gif", ".md", ".svg"}
+# files that hold only wall-clock measurements (uamopt.io.split_timings writes them)
+WALL_FILES = frozenset({"timings.json"})
 
 
 def _uamopt() -> list[str]:
@@ -260,7 +262,7 @@ def compare_dirs(recorded: Path, new: Path, names: list[str], roots: tuple[str, 
         fa = {p.relative_to(ra) for p in ra.rglob("*") if p.is_file()}
         fb = {p.relative_to(rb) for p in rb.rglob("*") if p.is_file()} if rb.exists() else set()
         for rel in sorted(fa | fb):
-            if rel.name == "stderr.log":
+            if rel.name == "stderr.log" or rel.name in WALL_FILES:
                 continue
             tag = f"{name}/{rel}"
             if rel.suffix in NOTE_EXT:
