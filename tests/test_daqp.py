@@ -134,7 +134,7 @@ def test_a_cost_added_to_the_full_space_model_reaches_the_condensed_qp():
     scn = scenario.default()
     rng = np.random.default_rng(2)
     a, b = _WithJerkCost(scn, 12), _WithJerkCost(scn, 12)
-    batch = cpf_qp.random_traffic(rng, scn, 12, gap_m=(60.0, 250.0))
+    batch = random_traffic(rng, scn, 12, gap_m=(60.0, 250.0))
     a.update(batch)
     b.update(batch)
     ra = get("daqp").solve(a, {})
@@ -155,7 +155,7 @@ def test_time_references_and_previous_acceleration_reach_the_condensed_qp():
     assert scn.cpf.qp_w_daccel > 0  # the comfort cost couples consecutive steps in P
     rng = np.random.default_rng(8)
     m, n = 15, scn.cpf.horizon_steps
-    batch = cpf_qp.random_traffic(rng, scn, m, gap_m=(60.0, 250.0))
+    batch = random_traffic(rng, scn, m, gap_m=(60.0, 250.0))
     kt = scn.time.dt_s * np.arange(1, n + 1)
     ref = batch.pos[:, :1] + (batch.vel[:, :1] + rng.uniform(-3, 3, (m, 1))) * kt
     batch = dataclasses.replace(

@@ -42,12 +42,12 @@ def solve(instance: Scenario | str | Path, solver: str | None = None,
     from uamopt import formulations
     from uamopt.backends import profiles
     from uamopt.backends.settings import check_settings
-    from uamopt.cli.solve import DEFAULT_SOLVER
     from uamopt.result import FEAS_TOL, finalize
 
     sc = _scenario(instance)
     model = formulations.build(sc)
-    backend, base, _label = profiles.resolve(solver or DEFAULT_SOLVER[sc.family], sc.family)
+    backend, base, _label = profiles.resolve(solver or formulations.default_backend(sc.family),
+                                         sc.family)
     extra = check_settings(backend, settings, prefix="settings")  # names and values
     return finalize(model, backend.solve(model, {**base, **extra}), FEAS_TOL)
 
