@@ -1,5 +1,8 @@
 r"""Layer switching (paper Sec. IV-B inter-layer optimisation, Alg. 3), vectorised.
 
+Size: over 500 lines on purpose: the state machine, its two triggers, the arrival-gap check
+and the hand-off to the assignment MILP share one per-aircraft state and one event stream.
+
 State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
 
     IDLE --conflict & draw < p--> PENDING --back-off reaches 0, no competitor--> SWITCHING
