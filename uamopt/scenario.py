@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Final, Literal
+from typing import Annotated, Any, Final, Literal, get_args
 
 from pydantic import (
     BaseModel,
@@ -423,8 +423,9 @@ class Netcalc(_Section):
 # -------------------------------------------------------------------------- scenario
 #: The families with an optimisation model (one module each in uamopt.formulations):
 #: the one list every other part derives from.
-OPTIMISATION_FAMILIES: tuple[str, ...] = ("p1", "p2", "p3", "p4", "cpf_qp")
-Family = Literal[("scenario", *OPTIMISATION_FAMILIES, "netcalc")]
+OptimisationFamily = Literal["p1", "p2", "p3", "p4", "cpf_qp"]
+OPTIMISATION_FAMILIES: tuple[str, ...] = get_args(OptimisationFamily)
+Family = Literal["scenario", OptimisationFamily, "netcalc"]
 
 
 class Scenario(_Section):
