@@ -390,24 +390,24 @@ class LayerSwitcher:
 
         # 1. cancellations: a pending request whose separation is restored, or (gap-checked)
         #    whose predicted landing gap has closed (the request is aborted)
+        def drop_request(kind: str, idx: np.ndarray) -> None:
+            """Back to IDLE with a fresh back-off window (an abort or a cancel event)."""
+            ev(kind, idx)
+            st.sw_state[idx] = IDLE
+            st.target[idx] = -1
+            st.window[idx] = w0
+            st.req_step[idx] = -1
+
         old_pending = (st.sw_state == PENDING) & st.active
         if self.gap_check and np.any(old_pending & in_conf):
             pend = np.flatnonzero(old_pending & in_conf)
             closed = pend[~self.arrival_free(st, pend, st.target[pend])]
             if closed.size:
-                ev("abort", closed)
-                st.sw_state[closed] = IDLE
-                st.target[closed] = -1
-                st.window[closed] = w0
-                st.req_step[closed] = -1
+                drop_request("abort", closed)
                 old_pending[closed] = False
         cancel = np.flatnonzero(old_pending & ~in_conf)
         if cancel.size:
-            ev("cancel", cancel)
-            st.sw_state[cancel] = IDLE
-            st.target[cancel] = -1
-            st.window[cancel] = w0
-            st.req_step[cancel] = -1
+            drop_request("cancel", cancel)
         old_pending &= in_conf
 
         # 2. triggers
