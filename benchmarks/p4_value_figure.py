@@ -16,7 +16,7 @@ import csv
 import sys
 from pathlib import Path
 
-RATE = "metric.rate_mean_bps"
+RATE = "metric.mean_rate_mbps"
 COST = "metric.comfort.in_layer.accel_integral_per_aircraft_mps"
 JERK = "metric.comfort.in_layer.rms_jerk_mps3"
 SKIP = {"case_id", "backend", "status", "success", "fun", "max_violation", "solve_time_s",

@@ -41,6 +41,65 @@ def documented() -> dict[str, set[str]]:
     return out
 
 
+#: unit (as written in the dictionary's unit column) -> the ending every name with that
+#: unit carries (docs/outputs.md, "Units": one unit per quantity, named by its suffix)
+UNIT_SUFFIX = {"s": "_s", "pair-s": "_s", "m": "_m", "m/s": "_mps", "m/s²": "_mps2",
+               "m/s³": "_mps3", "Mb/s": "_mbps", "Mb": "_mb", "steps": "_steps",
+               "bytes": "bytes"}
+#: units without a suffix: no unit, or a unit stated elsewhere (a swept field, a model)
+NO_SUFFIX = {"–", "", "field units", "model units", "rad/π", "field's unit",
+             "as in `metrics.json`", "see below"}
+#: endings reserved for their unit: a name ending so must have that unit
+RESERVED = {"_s": {"s", "pair-s"}, "_m": {"m"}, "_mps": {"m/s"}, "_mps2": {"m/s²"},
+            "_mps3": {"m/s³"}, "_mbps": {"Mb/s"}, "_mb": {"Mb"}}
+
+
+def unit_rows(text: str | None = None) -> list[tuple[str, list[str], list[str]]]:
+    """(section, names, units) of every table row of the dictionary (units: the unit
+    cell split at ", ": one per name, or one for all names)."""
+    text = DICTIONARY.read_text(encoding="utf-8") if text is None else text
+    rows, section = [], None
+    for line in text.splitlines():
+        if line.startswith("#"):
+            section = line.strip("# ") if line.startswith("### ") else None
+        elif section is not None and line.startswith("| `"):
+            cells = line.split("|")
+            names = re.findall(r"`([^`]+)`", cells[1])
+            for i, c in enumerate(names):
+                if c.startswith(".") and i:
+                    names[i] = names[0].rsplit(".", 1)[0] + c
+            units = cells[2].strip().split(", ")
+            rows.append((section, names, units))
+    return rows
+
+
+def unit_problems(text: str | None = None) -> list[str]:
+    """``section: name: problem`` for every entry whose name does not carry its unit:
+    a unit outside the table (``ms``, ``bit/s``), a name without its unit's suffix
+    (``t_ls`` in s), or a unit suffix on a name of another unit (``x_m`` in s)."""
+    problems = []
+    for section, names, units in unit_rows(text):
+        for i, name in enumerate(names):
+            unit = units[i] if len(units) == len(names) else units[0]
+            if len(units) not in (1, len(names)) or name.endswith(("*", "}")):
+                continue  # a composite value (a list of numbers), or any name
+            # the unit may sit on a parent: time_to_restore_s.mean
+            parts = name.replace("[]", "").split(".")
+            if unit not in UNIT_SUFFIX and unit not in NO_SUFFIX:
+                problems.append(f"{section}: {name}: unit {unit!r} is not in the unit table")
+            elif unit in UNIT_SUFFIX and not any(
+                    q.endswith(UNIT_SUFFIX[unit]) or (unit == "steps" and q.startswith("n_"))
+                    for q in parts):
+                problems.append(f"{section}: {name}: in {unit} but does not end in "
+                                f"{UNIT_SUFFIX[unit]}")
+            else:
+                # the longest reserved ending decides: ``_mps2`` before ``_s``
+                end = max((e for e in RESERVED if parts[-1].endswith(e)), key=len, default=None)
+                if end is not None and unit not in RESERVED[end] and unit in NO_SUFFIX - {""}:
+                    problems.append(f"{section}: {name}: ends in {end} but its unit is {unit!r}")
+    return problems
+
+
 def key_paths(obj: Any, prefix: str = "") -> Iterator[str]:
     """Dotted key paths of the leaves of a JSON value (``[]`` for list-of-object elements)."""
     if isinstance(obj, dict):

@@ -48,7 +48,7 @@ def test_simulate_progress_flag_repr_and_columns() -> None:
     cols = log.columns()
     n = int(log.active.sum())
     assert all(len(v) == n for v in cols.values())
-    assert "rate_bps" in cols and "sw_state" in cols
+    assert "rate_mbps" in cols and "sw_state" in cols
 
 
 def test_ipr_keys_are_numbers() -> None:

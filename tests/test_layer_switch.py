@@ -81,7 +81,7 @@ def test_switch_reaches_target_layer_at_target_speed() -> None:
     assert [e["type"] for e in ev] == ["start"]
     assert st.sw_state[1] == SWITCHING
     n_steps = int(st.sw_n[1])
-    t_ls = next(e["t_ls"] for e in ev)
+    t_ls = next(e["t_ls_s"] for e in ev)
     assert t_ls <= n_steps * sc.time.dt_s < t_ls + 2 * sc.time.dt_s
     done = []
     for _k in range(n_steps):

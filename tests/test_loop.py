@@ -198,8 +198,8 @@ def test_comfort_and_rate_gain_recomputed_from_files(tmp_path) -> None:
     assert c["rms_jerk_mps3"] == pytest.approx(np.sqrt(np.mean(j**2)), rel=1e-6)
     # the rate gain over the flight without planner, from the two trajectory files
     d0 = _read_csv(tmp_path / "none" / "trajectories.csv")
-    r1 = np.nanmean(d["rate_bps"])
-    r0 = np.nanmean(d0["rate_bps"])
+    r1 = np.nanmean(d["rate_mbps"])
+    r0 = np.nanmean(d0["rate_mbps"])
     assert m["rate_gain"]["relative"] == pytest.approx(r1 / r0 - 1.0, rel=1e-6, abs=1e-9)
     assert m0["rate_gain"]["relative"] == 0.0
 

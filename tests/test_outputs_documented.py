@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from outputs_dictionary import columns, documented, undocumented
+from outputs_dictionary import columns, documented, undocumented, unit_problems
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -121,3 +121,29 @@ def test_dictionary_sections_have_columns() -> None:
     assert {"trajectories.csv", "events.jsonl", "metrics.json", "slots.csv", "results.csv"} \
         <= set(doc)
     assert all(doc.values()), [k for k, v in doc.items() if not v]
+
+
+def test_every_documented_name_carries_its_unit() -> None:
+    """One unit per quantity, named by its suffix (docs/outputs.md, "Units"): with
+    the test above, a written column without its unit's ending fails."""
+    assert unit_problems() == []
+
+
+def test_unit_check_flags_a_unitless_or_foreign_unit_name() -> None:
+    doc = """### `x.csv`
+| column | unit | meaning |
+|---|---|---|
+| `milp_solve_ms` | ms | a time in another unit |
+| `t_ls` | s | a time without its suffix |
+| `gap_m`, `dur_s` | m, – | a suffix on a number without that unit |
+| `rate_bps` | bit/s | the other rate unit |
+| `window` | steps | steps without the suffix |
+| `n_steps`, `ax_mps2`, `time_to_restore_s.max` | steps, m/s², s | fine |
+| `goals` | –, m, s | a list of numbers: not checked |
+"""
+    assert unit_problems(doc) == [
+        "`x.csv`: milp_solve_ms: unit 'ms' is not in the unit table",
+        "`x.csv`: t_ls: in s but does not end in _s",
+        "`x.csv`: dur_s: ends in _s but its unit is '–'",
+        "`x.csv`: rate_bps: unit 'bit/s' is not in the unit table",
+        "`x.csv`: window: in steps but does not end in _steps"]

@@ -34,8 +34,8 @@ def test_ipopt_equals_closed_form(path: Path) -> None:
     d = np.angle(np.exp(1j * (r.x - star)))
     assert np.max(np.abs(d)) < 1e-3
     rep = m.report(r.x)
-    assert rep["capacity_bps"] <= rep["capacity_optimal_discrete_bps"] * (1 + 1e-12)
-    assert rep["capacity_optimal_discrete_bps"] <= rep["capacity_continuous_bps"] * (1 + 1e-9)
+    assert rep["capacity_mbps"] <= rep["capacity_optimal_discrete_mbps"] * (1 + 1e-12)
+    assert rep["capacity_optimal_discrete_mbps"] <= rep["capacity_continuous_mbps"] * (1 + 1e-9)
 
 
 @pytest.mark.parametrize("start", ["zeros", "random"])

@@ -53,7 +53,7 @@ def test_lattice_reaches_zero_and_nobody_beats_it(path: Path) -> None:
         assert r.fun >= lat.fun - 1e-15, name
     # at a lattice point the rounded phases are the continuous optimum
     rep = m.report(lat.x)
-    assert rep["capacity_bps"] == pytest.approx(rep["capacity_continuous_bps"], rel=1e-9)
+    assert rep["capacity_mbps"] == pytest.approx(rep["capacity_continuous_mbps"], rel=1e-9)
     assert abs(rep["J_over_xi"] - round(rep["J_over_xi"])) < 1e-9
 
 

@@ -73,7 +73,7 @@ def test_p4_objectives_equal_uamopt_solve(flight, tmp_path: Path) -> None:
             assert got["fun"] == row["objective"], (b, i)
             assert got["max_violation"] == row["max_violation"]
             assert got["status"] == row["status"]
-            assert got["capacity_bps"] == pytest.approx(row["capacity_bps"], rel=1e-12)
+            assert got["capacity_mbps"] == pytest.approx(row["capacity_mbps"], rel=1e-12)
 
 
 def test_lattice_never_worse(flight) -> None:
@@ -101,7 +101,7 @@ def test_qp_cost_not_above_gradient_cost(flight) -> None:
         q, g = d["qp"], d["gradient"]
         assert q["success"] and g["success"], (step, q["status"], g["status"])
         assert q["objective"] <= g["objective"] + 1e-7 * (1 + abs(q["objective"])), step
-        assert g["accel_fix_err"] <= 1e-4  # the scored point really flies a_0 = a_gradient
+        assert g["accel_fix_err_mps2"] <= 1e-4  # the scored point really flies a_0 = a_gradient
         assert q["aircraft"] == g["aircraft"]
 
 
@@ -138,7 +138,7 @@ def _synthetic() -> list[dict]:
     def row(slot, b, t, obj, ok):
         return dict(kind="p4", slot=slot, step=slot * 5, carrier=0, aircraft="5", backend=b,
                     solve_time_s=t, objective=obj if ok else math.nan, success=ok,
-                    deadline_s=0.5, deadline_met=ok and t <= 0.5, capacity_bps=1e8)
+                    deadline_s=0.5, deadline_met=ok and t <= 0.5, capacity_mbps=100.0)
     return [row(0, "A", 0.01, 0.0, True), row(0, "B", 0.04, 0.05, True),
             row(1, "A", 0.02, 0.1, True), row(1, "B", 0.30, 0.0, False)]
 

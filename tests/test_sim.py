@@ -61,7 +61,7 @@ def test_switches_happen_and_land(busy_log) -> None:
     for e in done:  # the switch lasted its plan, between t_ls and t_ls + 2 dt
         s = [a for a in starts if a["aircraft"] == e["aircraft"] and a["t_s"] < e["t_s"]][-1]
         dur = e["t_s"] - s["t_s"]
-        assert s["t_ls"] - 1e-9 <= dur < s["t_ls"] + 2 * sc.time.dt_s + 1e-9
+        assert s["t_ls_s"] - 1e-9 <= dur < s["t_ls_s"] + 2 * sc.time.dt_s + 1e-9
 
 
 def test_same_seed_same_trajectories_different_seed_different_backoffs() -> None:
@@ -71,8 +71,8 @@ def test_same_seed_same_trajectories_different_seed_different_backoffs() -> None
     np.testing.assert_array_equal(a.pos, b.pos)
     assert a.events == b.events
     c = Simulator(sc, planner="none", seed=8).run()
-    ba = [(e["step"], e["aircraft"], e["backoff"]) for e in a.events_of("backoff")]
-    bc = [(e["step"], e["aircraft"], e["backoff"]) for e in c.events_of("backoff")]
+    ba = [(e["step"], e["aircraft"], e["backoff_steps"]) for e in a.events_of("backoff")]
+    bc = [(e["step"], e["aircraft"], e["backoff_steps"]) for e in c.events_of("backoff")]
     assert ba and bc and ba != bc
 
 

@@ -30,8 +30,8 @@ def test_solve_and_compare_every_instance(path: Path, capsys, uamopt) -> None:
     rows = json.loads(capsys.readouterr().out)
     assert [r["solver"] for r in rows] == APPLICABLE[fam]
     for r in rows:
-        assert KEYS | {"gap_to_best", "capacity_bps"} <= set(r)
-        assert r["gap_to_best"] >= 0 and r["capacity_bps"] > 0
+        assert KEYS | {"gap_to_best", "capacity_mbps"} <= set(r)
+        assert r["gap_to_best"] >= 0 and r["capacity_mbps"] > 0
     if fam == "p4":
         assert rows[0]["gap_to_best"] == 0.0  # lattice is the best
 
@@ -40,7 +40,7 @@ def test_readable_output(capsys, uamopt) -> None:
     path = ROOT / "problems" / "p4" / "airborne-pi3.toml"
     assert uamopt("solve", path) == 0  # default solver of p4: lattice
     out = capsys.readouterr().out
-    assert "lattice" in out and "optimal" in out and "capacity_bps" in out
+    assert "lattice" in out and "optimal" in out and "capacity_mbps" in out
     assert uamopt("compare", path, "--solvers", ",".join(["pso", "lattice"]), "--repeat", 1) == 0
     assert "gap_to_best" in capsys.readouterr().out
 

@@ -31,6 +31,16 @@ def time_stamp(t_s: float) -> float:
     return round(float(t_s), TIME_DECIMALS)
 
 
+# Written data rates are in Mb/s (``*_mbps``, 1 Mb = 10**6 bit): the one rate unit of every
+# output file, figure and report (docs/outputs.md). The physics computes in bit/s.
+BIT_PER_MB = 1e6
+
+
+def mbps(rate_bps: Any) -> Any:
+    """A data rate [bit/s] (a float or an array) in the written unit Mb/s."""
+    return rate_bps / BIT_PER_MB
+
+
 def time_stamped(record: dict[str, Any]) -> dict[str, Any]:
     """``record`` with its ``t_s`` (if any) rounded by :func:`time_stamp`."""
     if "t_s" not in record:

@@ -24,7 +24,7 @@ res = finalize(model, backend.solve(model, dict(backend.defaults)))
 print(f"{sc.name}: status {res.status.value}, objective {res.fun:.3e}, "
       f"max violation {res.max_violation:.1e}")
 print("next positions (x_RIS, x_aircraft) [m]:", res.x)
-print("capacity with pi/3 phases [Mb/s]:", model.report(res.x)["capacity_bps"] / 1e6)
+print("capacity with pi/3 phases [Mb/s]:", model.report(res.x)["capacity_mbps"])
 assert res.success
 
 # %%

@@ -44,6 +44,7 @@ import numpy as np
 
 from uamopt.backends import Backend, register
 from uamopt.errors import InputError
+from uamopt.io import mbps
 from uamopt.result import Result, Status, finalize
 
 DEFAULTS: dict[str, Any] = {
@@ -231,7 +232,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         best = cap.max()
         tie = np.flatnonzero(cap >= best - abs(best) * float(s["tie_rtol"]))
         pick = int(tie[np.argmin(np.hypot(X[tie, 0] - c[0], X[tie, 1] - c[1]))])
-        extras["capacity_bps"] = float(cap[pick])
+        extras["capacity_mbps"] = float(mbps(cap[pick]))
     x = X[pick].copy()
     extras["J_target"] = float(targets[pick])
     res = Result(x=x, fun=0.0, status=Status.OPTIMAL, nit=0,

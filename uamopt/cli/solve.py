@@ -48,7 +48,7 @@ def _row(problem: str, family: str, label: str, res: Result, model: Any) -> dict
     d = res.to_dict()
     row: dict[str, Any] = {"problem": problem, "family": family, "solver": label, **d}
     report = model.report(res.x) if hasattr(model, "report") else {}
-    row["capacity_bps"] = report.get("capacity_bps")
+    row["capacity_mbps"] = report.get("capacity_mbps")
     extras = {k: _jsonable(v) for k, v in {**res.extras, **report}.items()}
     row["extras"] = {k: v for k, v in extras.items() if v is not None}
     return row
@@ -85,7 +85,7 @@ def solve_one(file: str | Path, solver: str | None = None, json_out: bool = Fals
         print(f"problem        {row['problem']} ({row['family']}, {file})")
         print(f"solver         {label} (backend {row['backend']})")
         print(f"status         {row['status']}: {row['message']}")
-        for k in ("fun", "max_violation", "solve_time_s", "nit", "capacity_bps"):
+        for k in ("fun", "max_violation", "solve_time_s", "nit", "capacity_mbps"):
             print(f"{k:<14} {_fmt(row[k])}")
         x = np.asarray(res.x, dtype=float)
         shown = np.array2string(x[:8], precision=6, separator=", ")
@@ -98,7 +98,7 @@ def compare_many(file: str | Path, solvers: list[str], repeat: int = 1,
     """``uamopt compare FILE --solvers a,b [--repeat K] [--json]``; returns the exit code.
 
     One row per solver on the same model: status, fun, max_violation (the model's own
-    evaluate), capacity_bps where it applies, median solve time over ``repeat`` runs,
+    evaluate), capacity_mbps where it applies, median solve time over ``repeat`` runs,
     and ``gap_to_best = fun - min fun`` over rows feasible within 1e-6 (None otherwise).
     """
     if repeat < 1:
@@ -132,10 +132,10 @@ def compare_many(file: str | Path, solvers: list[str], repeat: int = 1,
 
         t = Table(title=f"{sc.name} ({sc.family}): median of {repeat} run(s)")
         for col in ("solver", "status", "fun", "max_violation", "gap_to_best",
-                    "capacity_bps", "solve_time_s", "nit"):
+                    "capacity_mbps", "solve_time_s", "nit"):
             t.add_column(col, justify="left" if col in ("solver", "status") else "right")
         for r in rows:
             t.add_row(r["solver"], r["status"], *(_fmt(r[k]) for k in (
-                "fun", "max_violation", "gap_to_best", "capacity_bps", "solve_time_s", "nit")))
+                "fun", "max_violation", "gap_to_best", "capacity_mbps", "solve_time_s", "nit")))
         Console(width=140).print(t)
     return EXIT_OK if all(r["success"] for r in rows) else EXIT_FAILED

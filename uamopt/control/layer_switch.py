@@ -423,7 +423,7 @@ class LayerSwitcher:
             st.target[trig] = tgt
             st.backoff[trig] = st.window[trig]
             st.req_step[trig] = step
-            ev("request", trig, backoff=st.backoff)
+            ev("request", trig, backoff_steps=st.backoff)
         new_req = np.zeros(n, dtype=bool)
         new_req[trig] = True
 
@@ -461,7 +461,7 @@ class LayerSwitcher:
             return
         st.window[idx] = np.minimum(2 * st.window[idx], self.cfg.backoff_window_cap)
         st.backoff[idx] = rng.integers(1, st.window[idx] + 1)
-        ev("backoff", idx, window=st.window, backoff=st.backoff)
+        ev("backoff", idx, window_steps=st.window, backoff_steps=st.backoff)
 
     def _start(self, st: SimState, idx: IntA, ev) -> None:
         if idx.size == 0:
@@ -475,7 +475,7 @@ class LayerSwitcher:
         st.sw_ay[idx] = plan.a_y
         t_ls = np.zeros(st.n)
         t_ls[idx] = prof.t_ls
-        ev("start", idx, t_ls=t_ls, n_steps=st.sw_n)
+        ev("start", idx, t_ls_s=t_ls, n_steps=st.sw_n)
 
     def accelerations(self, st: SimState) -> FloatA:
         """Profile accelerations ``[N, 2]`` [m/s^2] of the SWITCHING aircraft (0 elsewhere)."""

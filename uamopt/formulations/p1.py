@@ -18,7 +18,7 @@ lets theta range over ``[-2 pi, 4 pi]`` and wraps the answer into ``[0, 2 pi)``
 walking towards the maximum across the 0 = 2 pi seam would stop at a bound that is not
 a maximum. The wrap is an exact equivalence, so the model's own bounds stay ``[0, 2 pi]``.
 
-``report(x)`` gives the capacities [bit/s] of: x itself, x rounded to the scenario's
+``report(x)`` gives the capacities [Mb/s] of: x itself, x rounded to the scenario's
 resolution (the paper's discrete scheme), the closed form, and the exact optimal
 discrete configuration (channel module, docs/assumptions.md A9).
 """
@@ -32,6 +32,7 @@ import numpy as np
 
 from uamopt.errors import InputError
 from uamopt.formulations.problem import problem_table
+from uamopt.io import mbps
 from uamopt.params import channel_params_from, interferer_from
 from uamopt.physics import channel as ch
 
@@ -98,15 +99,16 @@ class P1Model:
         return ch.optimal_phases(self.bs, self.ris, self.ac, self.params)
 
     def report(self, x: Any) -> dict[str, float]:
+        """Capacities [Mb/s] of x quantised, x, theta* and the optimal discrete phases."""
         x = np.asarray(x, dtype=float).reshape(self.n_columns)
         q = ch.quantize_phases(x, self.resolution_rad)
         od = ch.optimal_discrete_phases(self.bs, self.ris, self.ac, self.params,
                                         self.resolution_rad)
         return {
-            "capacity_bps": self.capacity_bps(q),
-            "capacity_continuous_bps": self.capacity_bps(x),
-            "capacity_closed_form_bps": self.capacity_bps(self.closed_form()),
-            "capacity_optimal_discrete_bps": self.capacity_bps(od),
+            "capacity_mbps": mbps(self.capacity_bps(q)),
+            "capacity_continuous_mbps": mbps(self.capacity_bps(x)),
+            "capacity_closed_form_mbps": mbps(self.capacity_bps(self.closed_form())),
+            "capacity_optimal_discrete_mbps": mbps(self.capacity_bps(od)),
         }
 
     # ------------------------------------------------------------------ NLP

@@ -55,6 +55,7 @@ import numpy as np
 
 from uamopt.errors import InputError
 from uamopt.formulations.problem import problem_table
+from uamopt.io import mbps
 from uamopt.params import channel_params_from, interferer_from
 from uamopt.physics import channel as ch
 from uamopt.physics.kinematics import horizontal_accel_bound, reachable_interval
@@ -351,14 +352,14 @@ class P4Model:
         return ch.data_rate(self.bs, ris, ac, self.params, scheme, res, self.interferer)
 
     def report(self, x: Any) -> dict[str, float]:
-        """Quantities to print beside a solution: J, J/xi, capacities [bit/s]."""
+        """Quantities to print beside a solution: J, J/xi, capacities [Mb/s]."""
         x = np.asarray(x, dtype=float).reshape(1, 2)
         j = float(self.j_of(x[0, 0], x[0, 1]))
         return {
             "J": j,
             "J_over_xi": j / self.xi,
-            "capacity_bps": float(self.capacity_batch(x)[0]),
-            "capacity_continuous_bps": float(self.capacity_batch(x, "continuous")[0]),
+            "capacity_mbps": float(mbps(self.capacity_batch(x)[0])),
+            "capacity_continuous_mbps": float(mbps(self.capacity_batch(x, "continuous")[0])),
             "deviation_m": float(np.linalg.norm(x[0] - self.nominal)),
         }
 

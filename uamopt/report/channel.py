@@ -3,11 +3,19 @@ one CSV per case and ``channel.png``."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
-from uamopt.io import atomic_savefig, atomic_write_csv, time_stamp
+from uamopt.io import atomic_savefig, atomic_write_csv, mbps, time_stamp
 from uamopt.scenario import Scenario
 from uamopt.study.channel import CASES, rates_by_case
+
+
+def rate_column(scheme_label: str) -> str:
+    """The CSV column of a phase scheme's rate: plain snake_case with the unit,
+    ``discrete pi/3`` -> ``rate_discrete_pi_3_mbps`` (the parenthesis of a label is dropped)."""
+    name = re.sub(r"[^a-z0-9]+", "_", scheme_label.split("(")[0].lower()).strip("_")
+    return f"rate_{name}_mbps"
 
 
 def write_channel_report(sc: Scenario, out_dir: Path) -> list[Path]:
@@ -20,14 +28,15 @@ def write_channel_report(sc: Scenario, out_dir: Path) -> list[Path]:
     for ax, case in zip(axes, CASES):
         series = rates[case]
         names = list(series)
-        rows = zip(map(time_stamp, t), tracks[case][:, 0], tracks["ac"][:, 0], *(series[n] / 1e6 for n in names))
+        rows = zip(map(time_stamp, t), tracks[case][:, 0], tracks["ac"][:, 0],
+                   *(mbps(series[n]) for n in names))
         written.append(atomic_write_csv(out_dir / f"channel_{case}.csv",
-                                        ["t_s", "x_ris_m", "x_aircraft_m", *[f"{n} [Mb/s]" for n in names]],
+                                        ["t_s", "x_ris_m", "x_aircraft_m", *map(rate_column, names)],
                                         rows))
         for n in names:
-            ax.plot(t, series[n] / 1e6, label=n, lw=1.2 if n != "continuous" else 2.0)
+            ax.plot(t, mbps(series[n]), label=n, lw=1.2 if n != "continuous" else 2.0)
         ax.set_title(case)
-        ax.set_xlabel("time [s]")
+        ax.set_xlabel("t [s]")
         ax.set_ylabel("data rate [Mb/s]")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)

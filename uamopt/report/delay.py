@@ -84,7 +84,7 @@ def evaluate_claims(loads: np.ndarray, p_target: dict[str, np.ndarray], target_s
         m = _crossing(loads, p_target[name], REACHES_ONE)
         holds = m is not None and abs(m - paper) <= LOAD_TOL * paper
         out.append({
-            "claim": f"P{{D > {target_s:g} s}} of the {LABELS[name]} reaches 1 past {paper:g} Mb",
+            "claim": f"P{{D > {target_s:g} s}} of the {LABELS[name]} reaches 1 past {paper:g} Mb/s",
             "paper": paper, "measured": m, "holds": bool(holds),
             "why": (f"bound first reaches {REACHES_ONE} at {_fmt(m)} (grid up to {top:g}); "
                     f"match means within {LOAD_TOL:.0%} of the paper's load"),
@@ -103,8 +103,8 @@ def evaluate_claims(loads: np.ndarray, p_target: dict[str, np.ndarray], target_s
                              f"{LABELS[other]}", "paper": paper, "measured": meas,
                     "holds": bool(holds), "why": why})
     for best, cond, paper, text in (
-            ("control", loads < 15.0, 15.0, "the control plane has the lowest failure probability below 15 Mb"),
-            ("ris", loads > 24.0, 24.0, "the RIS plane has the lowest failure probability above 24 Mb")):
+            ("control", loads < 15.0, 15.0, "the control plane has the lowest failure probability below 15 Mb/s"),
+            ("ris", loads > 24.0, 24.0, "the RIS plane has the lowest failure probability above 24 Mb/s")):
         others = np.min([p_target[n] for n in SCHEMES if n != best], axis=0)
         mine = p_target[best]
         sel = cond & (np.maximum(mine, others) <= 1.0)

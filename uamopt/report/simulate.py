@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from uamopt.fleet import SWITCHING
-from uamopt.io import atomic_write, atomic_write_text, split_timings, time_stamped
+from uamopt.io import atomic_write, atomic_write_text, mbps, split_timings, time_stamped
 from uamopt.params import FIELD_NAMES, field_weights
 from uamopt.report import figures
 from uamopt.sim import metrics as metrics_mod
@@ -35,7 +35,7 @@ __all__ = ["summary_lines", "write_simulation"]
 _CSV_COLS = ("t_s", "aircraft", "x_m", "h_m", "vx_mps", "vy_mps", "ax_mps2", "ay_mps2",
              "layer", "sw_state", "target", "server", "d_safe_m", "goal_x_m", "goal_h_m",
              *(f"F_{n}" for n in FIELD_NAMES), "F_total", "force_x_mps2", "force_y_mps2",
-             "rate_bps")
+             "rate_mbps")
 
 
 
@@ -57,7 +57,7 @@ def _trajectory_table(log, weights: np.ndarray) -> np.ndarray:
             log.sw_state[kk, ii], log.target[kk, ii], log.server[kk, ii], log.d_safe[kk, ii],
             log.goal[kk, ii, 0], log.goal[kk, ii, 1],
             *(log.fields[kk, ii, j] for j in range(5)), total, log.force[kk, ii, 0],
-            log.force[kk, ii, 1], log.rate_bps[kk, ii]]
+            log.force[kk, ii, 1], mbps(log.rate_bps[kk, ii])]
     return np.column_stack([np.asarray(c, dtype=float) for c in cols])
 
 
@@ -102,14 +102,14 @@ def _figures(log, sc, out: Path, title: str) -> list[Path]:
 
     # Fig. 9-like: data rate of the high-layer aircraft
     fig, ax = plt.subplots(figsize=(9, 4))
-    r = np.where(log.active, log.rate_bps, np.nan) / 1e6
+    r = mbps(np.where(log.active, log.rate_bps, np.nan))
     t = log.t_s
     for i in range(n):
         if np.any(np.isfinite(r[:, i])):
             ax.plot(t, r[:, i], lw=1.0, color=colors[i], label=f"aircraft {i}" if few else None)
     if few and np.any(np.isfinite(r)):
         ax.legend(fontsize=7, ncol=2)
-    ax.set(xlabel="t [s]", ylabel="rate [Mbit/s]",
+    ax.set(xlabel="t [s]", ylabel="data rate [Mb/s]",
            title=f"Data rate BS -> high-layer aircraft via RIS ({sc.ris.mounting}, "
                  f"{sc.ris.phase_scheme})")
     paths.append(figures.save(fig, out / "data_rate.png"))
@@ -203,11 +203,12 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     if planner != "none":
         base = Simulator(scenario, policy=policy, planner="none", switching=switching,
                          seed=seed).run()
-        r0 = metrics_mod.mean_rate(base)
+        rate0 = metrics_mod.mean_rate(base)
+        r0 = None if rate0 is None else float(mbps(rate0))
     else:
-        r0 = m["rate_mean_bps"]
-    m["rate_gain"] = dict(rate_mean_bps=m["rate_mean_bps"], rate_mean_no_planner_bps=r0,
-                          relative=metrics_mod.rate_gain(m["rate_mean_bps"], r0))
+        r0 = m["mean_rate_mbps"]
+    m["rate_gain"] = dict(mean_rate_mbps=m["mean_rate_mbps"], mean_rate_no_planner_mbps=r0,
+                          relative=metrics_mod.rate_gain(m["mean_rate_mbps"], r0))
     sim_s = n_steps * log.dt_s
     m["run"] = dict(scenario=scenario.name, policy=policy, planner=planner,
                     switching=bool(switching and scenario.layer_switching.enabled), seed=seed,

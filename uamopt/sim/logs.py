@@ -34,7 +34,8 @@ class SimLog:
     d_safe : ``[T, N]`` follower separation [m].
     goal : ``[T, N, 2]`` goal of the goal field [m] (NaN: none).
     rate_bps : ``[T, N]`` data rate of each high-layer aircraft from the BS via its RIS
-        [bit/s] (NaN for the other aircraft).
+        [bit/s] (NaN for the other aircraft); :meth:`columns` and ``trajectories.csv``
+        give it in Mb/s (``rate_mbps``), the written rate unit (docs/outputs.md).
     events : conflicts (``conflict_start``/``conflict_end``, and ``conflict_open_at_end``
         at the last sample for the episodes still open), ``request``,
         ``request_blocked``, ``backoff``, ``cancel``, ``start``, ``complete``, ``exit``,
@@ -124,7 +125,7 @@ class SimLog:
     def columns(self) -> dict[str, np.ndarray]:
         """One entry per sample and active aircraft, by column (the names and units of
         ``trajectories.csv``, docs/outputs.md; the weighted ``F_total`` is the writer's)."""
-        from uamopt.io import TIME_DECIMALS
+        from uamopt.io import TIME_DECIMALS, mbps
         from uamopt.params import FIELD_NAMES
 
         kk, ii = np.nonzero(self.active)
@@ -142,7 +143,7 @@ class SimLog:
             cols[f"F_{name}"] = self.fields[kk, ii, j]
         cols["force_x_mps2"] = self.force[kk, ii, 0]
         cols["force_y_mps2"] = self.force[kk, ii, 1]
-        cols["rate_bps"] = self.rate_bps[kk, ii]
+        cols["rate_mbps"] = mbps(self.rate_bps[kk, ii])
         return cols
 
     def to_pandas(self) -> Any:

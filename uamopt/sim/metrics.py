@@ -45,7 +45,7 @@ Definitions (docs/simulator.md, "Metrics")
   its layer: ``x(t_due) - x_goal`` [m] (p95, max of the absolute value); and the goals
   outside the reachable set (``out_of_reach``).
 * **Rate** (:func:`mean_rate`): the mean data rate of the served aircraft [bit/s] over
-  all their samples; the rate gain of a planner is this mean over the same flight with
+  all their samples (written in Mb/s: ``mean_rate_mbps``); the rate gain of a planner is this mean over the same flight with
   ``--planner none`` (:func:`rate_gain`).
 """
 
@@ -57,6 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uamopt.fleet import SWITCHING
+from uamopt.io import mbps
 from uamopt.physics.safety import (
     conflict_pairs,
     effective_layers,
@@ -272,6 +273,10 @@ def min_separation_3d(pos, active, switching) -> tuple[float, float]:
     return d_all, d_sw
 
 
+def _mbps_or_none(rate_bps: float | None) -> float | None:
+    return None if rate_bps is None else float(mbps(rate_bps))
+
+
 def _finite_or_none(v: float) -> float | None:
     return float(v) if np.isfinite(v) else None
 
@@ -319,7 +324,7 @@ def summary(log, *, t_durs=DEFAULT_T_DUR, look_ahead_s: float = 3.0,
         planner_failures=sum(1 for e in log.events if e["type"] == "planner_failure"),
         max_speed_mps=float(np.nanmax(np.linalg.norm(log.vel, axis=-1))),
         max_accel_mps2=float(np.nanmax(np.linalg.norm(log.accel, axis=-1))),
-        rate_mean_bps=mean_rate(log),
+        mean_rate_mbps=_mbps_or_none(mean_rate(log)),
         goal_tracking=goal_tracking(log),
         **({} if a_max is None else {"comfort": comfort(log, a_max)}),
     )

@@ -9,6 +9,7 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
+from uamopt.io import mbps
 from uamopt.study.cases import Case
 
 CASE_SCHEMA = "uamopt.study-case/1"
@@ -80,17 +81,17 @@ def _channel(sc: Any, case: Case) -> dict[str, Any]:
     scheme = sc.ris.phase_scheme
     res = sc.ris.resolution_rad if scheme in ("discrete", "optimal-discrete") else None
     rate = data_rate(None, ris_xy, ac_xy, channel_params(sc), scheme, res, interferer(sc))
-    mbps = rate / 1e6
+    r = mbps(rate)
     return {"status": "ok", "success": True, "solve_time_s": time.perf_counter() - t0,
-            "metrics": {"mean_rate_mbps": float(mbps.mean()), "min_rate_mbps": float(mbps.min()),
-                        "max_rate_mbps": float(mbps.max())}}
+            "metrics": {"mean_rate_mbps": float(r.mean()), "min_rate_mbps": float(r.min()),
+                        "max_rate_mbps": float(r.max())}}
 
 
 def sim_metrics(log: Any, a_max: float | None = None) -> dict[str, float]:
     """Scalar, deterministic summaries of a SimLog: :func:`uamopt.sim.metrics.summary`
     flattened to dotted names (``ipr.1.5``, ``time_to_restore_s.max``, ...; None -> NaN)
-    plus the high-layer data rate [Mbit/s]. No timings: metric columns must be equal
-    between two runs."""
+    (with its ``mean_rate_mbps``) plus the smallest high-layer data rate ``min_rate_mbps``
+    [Mb/s]. No timings: metric columns must be equal between two runs."""
     import numpy as np
 
     from uamopt.sim.metrics import summary
@@ -98,8 +99,7 @@ def sim_metrics(log: Any, a_max: float | None = None) -> dict[str, float]:
     rate = np.asarray(log.rate_bps, dtype=float)
     finite = rate[np.isfinite(rate)]
     out: dict[str, float] = {
-        "mean_rate_mbps": float(finite.mean() / 1e6) if finite.size else float("nan"),
-        "min_rate_mbps": float(finite.min() / 1e6) if finite.size else float("nan"),
+        "min_rate_mbps": float(mbps(finite.min())) if finite.size else float("nan"),
     }
     out.update(_flatten(summary(log, a_max=a_max)))  # a_max: with the comfort metrics
     return out

@@ -16,8 +16,8 @@ Large time scale (every ``chi`` steps, kind ``"p4"``)
     solved). Each listed backend solves a *fresh* model of that instance (no cache
     shared between backends), through the path of ``uamopt solve``:
     ``profiles.resolve`` then ``finalize(model, backend.solve(model, settings), 1e-6)``.
-    Objective and violation are the model's own ``evaluate``; ``capacity_bps`` is
-    ``model.report(x)["capacity_bps"]`` (phases quantised to the scenario's resolution);
+    Objective and violation are the model's own ``evaluate``; ``capacity_mbps`` is
+    ``model.report(x)["capacity_mbps"]`` (phases quantised to the scenario's resolution);
     ``solve_time_s`` is the wall clock of the backend call (for IPOPT it includes
     building the NLP, as in the planner, which builds a new model per slot); deadline
     ``chi dt_s``.
@@ -87,10 +87,10 @@ __all__ = [
 #: columns of ``slots.csv`` (one row per slot x backend)
 COLUMNS: tuple[str, ...] = (
     "kind", "slot", "step", "t_s", "carrier", "aircraft", "backend", "driver", "status",
-    "success", "objective", "max_violation", "capacity_bps", "solve_time_s", "deadline_s",
+    "success", "objective", "max_violation", "capacity_mbps", "solve_time_s", "deadline_s",
     "deadline_met", "best_objective", "gap_abs", "gap_rel",
     "ris_x_m", "ris_h_m", "ac_x_m", "ac_h_m", "horizon_s", "x_max_m", "accel_excess_mps2",
-    "accel_fix_err",
+    "accel_fix_err_mps2",
 )
 
 #: columns of ``summary.csv`` (one row per kind x backend)
@@ -98,7 +98,7 @@ SUMMARY_COLUMNS: tuple[str, ...] = (
     "kind", "backend", "n_slots", "n_success", "success_rate", "deadline_s",
     "deadline_rate", "shift_s", "sgm_time_s", "p50_time_s", "p95_time_s", "max_time_s",
     "n_best", "gap_abs_mean", "gap_abs_max", "gap_rel_mean", "gap_rel_max",
-    "capacity_mean_bps",
+    "mean_capacity_mbps",
 )
 
 SHIFT_FRACTION = 0.01  # shift of the geometric mean: 1 % of the slot's deadline
@@ -369,7 +369,7 @@ class _Recorder:
                 status, ok = res.status.value, bool(res.success)
                 fun, viol = float(res.fun), float(res.max_violation)
                 x = np.asarray(res.x, dtype=float).ravel()
-                cap = (float(model.report(x)["capacity_bps"]) if np.all(np.isfinite(x))
+                cap = (float(model.report(x)["capacity_mbps"]) if np.all(np.isfinite(x))
                        else math.nan)
             except Exception as exc:  # noqa: BLE001 - one failing backend is a row, not a crash
                 wall = time.perf_counter() - t0
@@ -379,7 +379,7 @@ class _Recorder:
                 kind="p4", slot=inst.slot, step=inst.step, t_s=inst.t_s, carrier=inst.carrier,
                 aircraft=str(inst.served), backend=label,
                 driver=label == self.driver_planner, status=status, success=ok,
-                objective=fun, max_violation=viol, capacity_bps=cap, solve_time_s=wall,
+                objective=fun, max_violation=viol, capacity_mbps=cap, solve_time_s=wall,
                 deadline_s=deadline, deadline_met=bool(ok and wall <= deadline),
                 ris_x_m=inst.ris_xy[0], ris_h_m=inst.ris_xy[1], ac_x_m=inst.ac_xy[0],
                 ac_h_m=inst.ac_xy[1], horizon_s=inst.horizon_s, x_max_m=inst.x_max_m))
@@ -411,7 +411,7 @@ class _Recorder:
         m_free, m_fix = self._models(idx.size)
         common = dict(kind="cpf", slot=k, step=k, t_s=time_stamp(k * dt), carrier=-1,
                       aircraft=";".join(map(str, idx.tolist())), driver=False,
-                      capacity_bps=math.nan, deadline_s=dt)
+                      capacity_mbps=math.nan, deadline_s=dt)
 
         # the QP action: the QP's own solution
         m_free.update(batch)
@@ -422,7 +422,7 @@ class _Recorder:
         self.rows.append(dict(common, backend="qp", status=res.status.value,
                               success=bool(res.success), objective=fq, max_violation=vq,
                               solve_time_s=tq, deadline_met=bool(res.success and tq <= dt),
-                              driver=self.sim.policy_name == "qp", accel_fix_err=0.0,
+                              driver=self.sim.policy_name == "qp", accel_fix_err_mps2=0.0,
                               accel_excess_mps2=0.0))
 
         # the gradient action, computed as the simulator does, then limited as applied
@@ -447,7 +447,7 @@ class _Recorder:
                               else "fix_not_met",
                               success=ok, objective=fg, max_violation=vg, solve_time_s=tg,
                               deadline_met=bool(ok and tg <= dt), accel_excess_mps2=excess,
-                              driver=self.sim.policy_name == "gradient", accel_fix_err=err))
+                              driver=self.sim.policy_name == "gradient", accel_fix_err_mps2=err))
 
 
 # ------------------------------------------------------------------- driver
@@ -554,7 +554,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     * ``p50`` / ``p95`` / ``max``: of the measured times (numpy's linear percentiles).
     * gaps over the successful rows with a best (``add_gaps``); ``n_best``: successful
       rows within ``BEST_TOL (1 + |f_best|)`` of the best.
-    * ``capacity_mean_bps``: mean capacity (quantised phases) over the successful P4
+    * ``mean_capacity_mbps``: mean capacity (quantised phases) over the successful P4
       rows (NaN for the CPF).
     """
     if rows and "gap_abs" not in rows[0]:
@@ -572,8 +572,8 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         shift = SHIFT_FRACTION * deadline
         g_abs = np.array([r["gap_abs"] for r in rs if np.isfinite(r["gap_abs"])], dtype=float)
         g_rel = np.array([r["gap_rel"] for r in rs if np.isfinite(r["gap_rel"])], dtype=float)
-        cap = np.array([r["capacity_bps"] for r in rs
-                        if r["success"] and np.isfinite(r["capacity_bps"])], dtype=float)
+        cap = np.array([r["capacity_mbps"] for r in rs
+                        if r["success"] and np.isfinite(r["capacity_mbps"])], dtype=float)
         n_best = sum(1 for r in rs if np.isfinite(r["gap_abs"])
                      and r["gap_abs"] <= BEST_TOL * (1 + abs(r["best_objective"])))
         out.append(dict(
@@ -587,7 +587,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             gap_abs_max=float(g_abs.max()) if g_abs.size else math.nan,
             gap_rel_mean=float(g_rel.mean()) if g_rel.size else math.nan,
             gap_rel_max=float(g_rel.max()) if g_rel.size else math.nan,
-            capacity_mean_bps=float(np.mean(cap)) if cap.size else math.nan,
+            mean_capacity_mbps=float(np.mean(cap)) if cap.size else math.nan,
         ))
     out.sort(key=lambda d: (d["kind"] != "p4", d["kind"], d["backend"]))
     return out

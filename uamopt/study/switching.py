@@ -28,7 +28,7 @@ __all__ = ["COLUMNS", "POLICIES", "compare_switching", "summarise"]
 
 POLICIES = ("assignment", "paper-text", "none")
 
-COLUMNS = ("t_s", "step", "n_candidates", "milp_status", "milp_solve_ms", "milp_n_switch",
+COLUMNS = ("t_s", "step", "n_candidates", "milp_status", "milp_solve_time_s", "milp_n_switch",
            "predicted_conflict_s", "predicted_stay_s",
            *(f"{p}_{q}" for p in POLICIES for q in ("candidate_conflict_s", "total_conflict_s",
                                                     "min_sep_3d_m", "switches")))
@@ -98,7 +98,7 @@ def compare_switching(sc, *, seed: int = 0, every_s: float = 2.0, duration_s: fl
         dec = sim.switcher.decide(state.copy(), (f, lead), ds)
         row: dict[str, Any] = dict(
             t_s=step * ref.time.dt_s, step=step, n_candidates=int(dec.candidates.size),
-            milp_status=dec.status, milp_solve_ms=1e3 * dec.solve_time_s,
+            milp_status=dec.status, milp_solve_time_s=dec.solve_time_s,
             milp_n_switch=int(np.count_nonzero(dec.target >= 0)),
             predicted_conflict_s=dec.predicted_conflict_s, predicted_stay_s=dec.predicted_stay_s)
         del t0

@@ -106,7 +106,7 @@ def run_fig13(sc: Scenario, folder: Path, profile: Profile, seed: int, *,
               ) -> dict[tuple[int, bool], dict[str, Any]]:
     """Run (or resume) the Fig. 13 study on ``geometry`` (:data:`FIG13_GEOMETRIES`);
     returns pooled results per (N, switching): ``n_conflicts``, ``ipr`` {t_dur: IPR},
-    ``t_dur_ipr1_s``, ``per_seed`` t_dur values."""
+    ``t_dur_ipr1_s``, ``t_dur_ipr1_per_seed_s`` (t_dur with IPR = 1 per seed)."""
     study = load_study(write_fig13_study(sc, folder, profile, seed, geometry))
     res_dir = folder / "results"
     run(study, res_dir, workers=workers, progress=progress)
@@ -120,11 +120,11 @@ def run_fig13(sc: Scenario, folder: Path, profile: Profile, seed: int, *,
         n = int(Path(case.instance).stem.split("-")[0][1:])
         sw = bool(dict(case.grid)["layer_switching.enabled"])
         m = r["metrics"]
-        p = pooled.setdefault((n, sw), {"n_conflicts": 0, "ipr_num": {}, "per_seed": [],
+        p = pooled.setdefault((n, sw), {"n_conflicts": 0, "ipr_num": {}, "t_dur_ipr1_per_seed_s": [],
                                         "switches": 0})
         nc = int(m["n_conflicts"])
         p["n_conflicts"] += nc
-        p["per_seed"].append(float(m["t_dur_ipr1_s"]))
+        p["t_dur_ipr1_per_seed_s"].append(float(m["t_dur_ipr1_s"]))
         p["switches"] += int(m.get("n_layer_switches_started", 0))
         for key, v in m.items():
             if key.startswith("ipr.") and key.count(".") == 2:
@@ -134,7 +134,7 @@ def run_fig13(sc: Scenario, folder: Path, profile: Profile, seed: int, *,
         nc = p["n_conflicts"]
         p["ipr"] = {td: (v / nc if nc else 1.0) for td, v in sorted(p.pop("ipr_num").items(),
                                                                    key=lambda kv: float(kv[0]))}
-        p["t_dur_ipr1_s"] = round(max(p["per_seed"]), 6)
+        p["t_dur_ipr1_s"] = round(max(p["t_dur_ipr1_per_seed_s"]), 6)
     return pooled
 
 

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from uamopt.fleet import SWITCHING
+from uamopt.io import mbps
 from uamopt.scenario import Scenario, from_mapping
 from uamopt.study.reproduce.config import config_scenario, scheme_cases
 from uamopt.study.spec import instance_mapping
@@ -98,7 +99,7 @@ def fly(sc: Scenario, jobs: Iterable[tuple[str, str, int]], *, duration_s: float
 
 def fleet_rate(f: Flight, noint: bool = False) -> np.ndarray:
     """Mean over the served high-layer aircraft at each sample [Mb/s] (NaN: nobody)."""
-    r = (f.rate_noint_bps if noint else f.rate_bps) / 1e6
+    r = mbps(f.rate_noint_bps if noint else f.rate_bps)
     with np.errstate(all="ignore"):
         cnt = np.sum(np.isfinite(r), axis=1)
         return np.where(cnt > 0, np.nansum(r, axis=1) / np.maximum(cnt, 1), np.nan)
