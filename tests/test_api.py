@@ -41,3 +41,20 @@ def test_shipped_cvxpy_profiles_solve_to_optimality_without_warnings(profile: st
         warnings.simplefilter("error")
         res = finalize(model, b.solve(model, settings))
     assert res.status is Status.OPTIMAL, res.message
+
+
+@pytest.mark.parametrize("solver", ["OSQP", "CLARABEL"])
+def test_cvxpy_warnings_go_into_the_result_message(solver: str) -> None:
+    """Any CVXPY UserWarning (here: an iteration limit far too small, "Solution may be
+    inaccurate") is said by the result, not printed on stderr."""
+    import warnings
+
+    sc = scenario.load("cpf_qp/paper")
+    model = formulations.build(sc)
+    b = backends.get("cvxpy", sc.family)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a warning escaping the backend fails here
+        res = finalize(model, b.solve(model, {"solver": solver, "max_iter": 5}))
+    assert res.status is not Status.OPTIMAL
+    assert "cvxpy warned: Solution may be inaccurate" in res.message, res.message
+    assert res.extras["warnings"] and all("inaccurate" in w for w in res.extras["warnings"])

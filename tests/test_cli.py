@@ -50,3 +50,17 @@ def test_unknown_policy(tmp_path: Path) -> None:
     res = _run("simulate", "--policy", "magic", "--out", str(tmp_path / "o"))
     assert res.returncode == 2 and "--policy" in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(("flags", "steps_shown"), [(["-v"], True), (["-q"], False), ([], False)])
+def test_verbosity_after_the_command_and_no_bar_off_a_terminal(
+        tmp_path: Path, flags: list[str], steps_shown: bool) -> None:
+    """``-v`` / ``-q`` work after the command too; off a terminal (here: a pipe) no
+    progress bar is drawn and, without ``-v``, no step is logged."""
+    f = tmp_path / "nc.toml"
+    f.write_text(HEAD + "[netcalc]\nloads_mb = [5.0, 10.0, 15.0]\n")
+    res = _run("delay-bounds", str(f), "--quick", "--out", str(tmp_path / "out"), *flags)
+    assert res.returncode == 0, res.stderr
+    assert ("uamopt: delay bounds:" in res.stderr) is steps_shown, res.stderr
+    assert "━" not in res.stderr  # rich's bar
+    assert res.stdout.lstrip().startswith("{")  # stdout: the results only

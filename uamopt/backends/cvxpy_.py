@@ -11,6 +11,7 @@ finite one). Settings other than ``solver`` are passed to the solver by its own 
 from __future__ import annotations
 
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -89,13 +90,20 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         if cache is not None:
             cache["cvxpy"] = form
     form.set_params()
-    try:
-        form.problem.solve(solver=solver_name, **s)
-        status = map_status(form.problem.status)
-    except cp.error.SolverError as exc:
-        status, msg = Status.ERROR, f"cvxpy: {exc}"
-    else:
-        msg = f"cvxpy/{solver_name}: {form.problem.status}"
+    # CVXPY reports doubts ("Solution may be inaccurate ...") as UserWarnings printed on
+    # stderr; they belong to this result: its message says them, nothing is printed.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            form.problem.solve(solver=solver_name, **s)
+            status = map_status(form.problem.status)
+        except cp.error.SolverError as exc:
+            status, msg = Status.ERROR, f"cvxpy: {exc}"
+        else:
+            msg = f"cvxpy/{solver_name}: {form.problem.status}"
+    warned = list(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
+    if warned:
+        msg += "; cvxpy warned: " + " / ".join(warned)
     wall = time.perf_counter() - t0
     x = form.x_vector() if status.success else np.zeros(model.nx)
     stats = form.problem.solver_stats
@@ -104,7 +112,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         nit=int(getattr(stats, "num_iters", 0) or 0) if stats else 0,
         solve_time_s=wall, backend="cvxpy", settings={"solver": solver_name, **s},
         message=msg,
-        extras=dict(cvxpy_status=form.problem.status, solver=solver_name,
+        extras=dict(cvxpy_status=form.problem.status, solver=solver_name, warnings=warned,
                     solver_time_s=float(getattr(stats, "solve_time", 0.0) or 0.0)
                     if stats else 0.0,
                     compile_time_s=float(form.problem.compilation_time or 0.0)),

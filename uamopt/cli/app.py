@@ -24,9 +24,9 @@ from typer.exceptions import TyperException
 from uamopt import scenario as scenario_mod
 from uamopt.cli.common import (
     EXIT_INPUT,
-    configure_logging,
     load_scenario,
     out_dir,
+    set_verbosity,
     show_progress,
     split_list,
 )
@@ -40,6 +40,31 @@ app = typer.Typer(
     rich_markup_mode=None,  # plain click help: choices as <a|b>, metavars PATH / INTEGER
     help="RIS-aided trajectory optimisation in layered Urban Air Mobility.",
 )
+
+
+def _quiet(value: bool) -> bool:
+    if value:
+        set_verbosity(quiet=True)
+    return value
+
+
+def _verbose(value: int) -> int:
+    if value:
+        set_verbosity(verbose=value)
+    return value
+
+
+#: -q / -v after the command too (``uamopt simulate -q`` = ``uamopt -q simulate``); eager:
+#: logging is set before the other options are checked and the command runs
+QUIET = typer.Option(False, "--quiet", "-q", callback=_quiet, is_eager=True,
+                     help="Only warnings and errors on stderr; no progress.")
+VERBOSE = typer.Option(0, "--verbose", "-v", count=True, callback=_verbose, is_eager=True,
+                       help="More on stderr: -v steps of long commands (also when stderr is "
+                            "not a terminal), -vv debug.")
+#: every command that can take over ~2 s has this option
+PROGRESS = typer.Option(True, "--progress/--no-progress",
+                        help="Progress bar on stderr (only on a terminal; off with -q).")
+
 
 def _print_version(value: bool) -> None:
     if value:
@@ -60,12 +85,13 @@ def _root(
                                      "when stderr is not a terminal), -vv debug."),
 ) -> None:
     """RIS-aided trajectory optimisation in layered Urban Air Mobility."""
-    configure_logging(quiet=quiet, verbose=verbose)
+    set_verbosity(quiet=quiet, verbose=verbose, reset=True)
 
 
 
 @app.command()
-def validate(files: list[Path] = typer.Argument(..., help="Instance files (TOML).")) -> None:
+def validate(files: list[Path] = typer.Argument(..., help="Instance files (TOML)."),
+             quiet: bool = QUIET, verbose: int = VERBOSE) -> None:
     """Check instance files (or suites, with every instance they list); one line per file."""
     from uamopt.cli.validate import check_file
 
@@ -85,7 +111,7 @@ def validate(files: list[Path] = typer.Argument(..., help="Instance files (TOML)
 
 
 @app.command()
-def schema() -> None:
+def schema(quiet: bool = QUIET, verbose: int = VERBOSE) -> None:
     """Print the JSON Schema of instance files."""
     typer.echo(json.dumps(scenario_mod.json_schema(), indent=2))
 
@@ -94,6 +120,9 @@ def schema() -> None:
 def channel(
     file: Path | None = typer.Argument(None, help="Instance file; default: the paper preset."),
     out: Path = typer.Option(Path("out/channel"), "--out", help="Output directory."),
+    progress: bool = PROGRESS,
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Data rate against time for every phase scheme (Fig. 9 a-c): CSV and PNG."""
     out = out_dir(out)  # before any work
@@ -102,7 +131,7 @@ def channel(
     from uamopt.report.manifest import recording
 
     with recording(out, "uamopt channel"):
-        written = write_channel_report(sc, out)
+        written = write_channel_report(sc, out, progress=show_progress(progress))
     for p in written:
         typer.echo(str(p))
 
@@ -113,6 +142,9 @@ def delay_bounds(
     out: Path = typer.Option(Path("out/delay-bounds"), "--out", help="Output directory."),
     quick: bool = typer.Option(False, "--quick", help="Fewer Monte-Carlo samples."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the Monte-Carlo check."),
+    progress: bool = PROGRESS,
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Network-calculus delay bounds with a Monte-Carlo check (Fig. 8), and claims.json."""
     out = out_dir(out)
@@ -121,7 +153,8 @@ def delay_bounds(
     from uamopt.report.manifest import recording
 
     with recording(out, "uamopt delay-bounds"):
-        summary = write_delay_bounds(sc, out, quick=quick, seed=seed)
+        summary = write_delay_bounds(sc, out, quick=quick, seed=seed,
+                                     progress=show_progress(progress))
     typer.echo(json.dumps(summary, indent=2, default=str))
 
 
@@ -134,8 +167,10 @@ def simulate(
     no_switching: bool = typer.Option(False, "--no-switching", help="Disable layer switching (Alg. 3)."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the run's random generator."),
     animate: bool = typer.Option(False, "--animate", help="Also write animation.gif."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr (only on a terminal)."),
+    progress: bool = PROGRESS,
     json_out: bool = typer.Option(False, "--json", help="Print metrics.json instead of a summary."),
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Fly the layered airspace (Alg. 2): trajectories, events, metrics.json, figures."""
     from uamopt.control.planner import check_planner
@@ -162,6 +197,8 @@ def solve(
     file: Path = typer.Argument(..., help="Instance file (TOML)."),
     solver: str | None = typer.Option(None, "--solver", help="Backend name, profile name or PROFILE.toml."),
     json_out: bool = typer.Option(False, "--json", help="One JSON object instead of a summary."),
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Solve one instance with one backend. Exit 0 solved, 1 not solved, 2 bad input."""
     from uamopt.cli.solve import solve_one
@@ -175,11 +212,15 @@ def compare(
     solvers: str = typer.Option(..., "--solvers", help="Comma-separated backends or profiles."),
     repeat: int = typer.Option(1, "--repeat", min=1, help="Repeats; the median time is reported."),
     json_out: bool = typer.Option(False, "--json", help="A JSON list instead of a table."),
+    progress: bool = PROGRESS,
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Solve one instance with several backends on identical inputs; one row each."""
     from uamopt.cli.solve import compare_many
 
-    raise typer.Exit(compare_many(file, split_list(solvers), repeat, json_out))
+    raise typer.Exit(compare_many(file, split_list(solvers), repeat, json_out,
+                                  progress=show_progress(progress)))
 
 
 @app.command()
@@ -191,6 +232,9 @@ def slots(
     planner: str = typer.Option("lattice", "--planner", help="Planner that flies the aircraft."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the run."),
     quick: bool = typer.Option(False, "--quick", help="Only the first 5 s of the flight."),
+    progress: bool = PROGRESS,
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Per-slot comparison along one flight: P4 backends per large slot, gradient vs QP per step."""
     from uamopt.cli.slots import run_per_slot
@@ -199,7 +243,8 @@ def slots(
     from uamopt.report.manifest import recording
 
     with recording(out, "uamopt slots"):
-        code = run_per_slot(file, out, split_list(backends), policy, planner, seed, quick)
+        code = run_per_slot(file, out, split_list(backends), policy, planner, seed, quick,
+                            progress=show_progress(progress))
     raise typer.Exit(code)
 
 
@@ -211,11 +256,15 @@ def switching(
     policy: str = typer.Option("gradient", "--policy", help="Policy that flies the aircraft: gradient | qp."),
     seed: int = typer.Option(0, "--seed", help="Seed of the run."),
     quick: bool = typer.Option(False, "--quick", help="Only the first 4 s of the flight."),
+    progress: bool = PROGRESS,
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Alg. 3 vs the assignment MILP on identical states: predicted and realised conflict time."""
     from uamopt.cli.switching import run_switching
 
-    raise typer.Exit(run_switching(file, out, every, seed, policy, quick))
+    raise typer.Exit(run_switching(file, out, every, seed, policy, quick,
+                                   progress=show_progress(progress)))
 
 
 @app.command()
@@ -225,7 +274,9 @@ def study(
     workers: int | None = typer.Option(None, "--workers", help="Local processes; with --dask, LocalCluster workers."),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786."),
     dask: bool = typer.Option(False, "--dask", help="Run on a Dask LocalCluster (--workers N)."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar on stderr (only on a terminal)."),
+    progress: bool = PROGRESS,
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Run or resume a sweep: instances x grid x seeds x backends -> DIR/results.csv."""
     from uamopt.cli.study import run_study
@@ -244,7 +295,9 @@ def reproduce(
     quick: bool = typer.Option(False, "--quick", help="Fewer seeds, shorter runs (minutes)."),
     seed: int = typer.Option(0, "--seed", min=0, help="Base seed."),
     workers: int | None = typer.Option(None, "--workers", min=1, help="Processes for the Fig. 13 sweep."),
-    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bars on stderr (only on a terminal)."),
+    progress: bool = PROGRESS,
+    quiet: bool = QUIET,
+    verbose: int = VERBOSE,
 ) -> None:
     """Every figure of the paper's Sec. V, report.md and claims.json, measured from our runs."""
     from uamopt.report.manifest import recording

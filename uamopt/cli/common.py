@@ -34,6 +34,24 @@ def split_list(text: str) -> list[str]:
     return [s.strip() for s in text.split(",") if s.strip()]
 
 
+#: ``-q`` / ``-v`` of this invocation, given before the command or after it
+#: (``uamopt -q simulate`` or ``uamopt simulate -q``): the root resets it, a command adds
+_VERBOSITY = {"quiet": False, "verbose": 0}
+
+
+def set_verbosity(*, quiet: bool | None = None, verbose: int | None = None,
+                  reset: bool = False) -> None:
+    """Record ``--quiet`` / ``--verbose`` (``reset``: the root of a new invocation) and
+    configure logging from what was given so far."""
+    if reset:
+        _VERBOSITY.update(quiet=False, verbose=0)
+    if quiet:
+        _VERBOSITY["quiet"] = True
+    if verbose:
+        _VERBOSITY["verbose"] = max(int(_VERBOSITY["verbose"]), verbose)
+    configure_logging(quiet=bool(_VERBOSITY["quiet"]), verbose=int(_VERBOSITY["verbose"]))
+
+
 def configure_logging(*, quiet: bool = False, verbose: int = 0) -> None:
     """The ``uamopt`` logger on stderr, one line per message (``uamopt: ...``).
 
@@ -55,14 +73,22 @@ def configure_logging(*, quiet: bool = False, verbose: int = 0) -> None:
     log = logging.getLogger("uamopt")
     log.setLevel(level)
     if not any(getattr(h, "_uamopt", False) for h in log.handlers):
-        handler = logging.StreamHandler(sys.stderr)
+        handler = logging.StreamHandler(_CurrentStderr())
         handler.setFormatter(logging.Formatter("uamopt: %(message)s"))
         handler._uamopt = True  # type: ignore[attr-defined]
         log.addHandler(handler)
-    for h in log.handlers:
-        if isinstance(h, logging.StreamHandler) and getattr(h, "_uamopt", False):
-            h.stream = sys.stderr  # a test runner may have swapped stderr since
     log.propagate = False
+
+
+class _CurrentStderr:
+    """``sys.stderr`` as it is at each write: a test runner may have swapped it, and a
+    progress bar (:mod:`uamopt.progress`) redirects it to print log lines above itself."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
 
 
 def show_progress(requested: bool) -> bool:

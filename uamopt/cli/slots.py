@@ -20,12 +20,14 @@ import time
 from pathlib import Path
 
 from uamopt.cli.common import EXIT_OK, load_scenario, out_dir
+from uamopt.progress import progress_bar
 
 QUICK_DURATION_S = 5.0  # --quick: the first 5 s of the flight (10 large slots at chi dt = 0.5 s)
 
 
 def run_per_slot(file: Path | None, out: Path, backends: list[str], policy: str = "gradient",
-                 planner: str = "lattice", seed: int = 0, quick: bool = False) -> int:
+                 planner: str = "lattice", seed: int = 0, quick: bool = False,
+                 progress: bool = False) -> int:
     """Fly the scenario in ``file`` (default: the paper's) with the driver ``policy`` /
     ``planner``, compare ``backends`` on every P4 slot and the gradient against the QP
     action on every small slot, and write the results folder ``out``. Returns the exit
@@ -37,9 +39,10 @@ def run_per_slot(file: Path | None, out: Path, backends: list[str], policy: str 
     sc = load_scenario(file)
     ps.resolve_backends(backends, "p4")  # every name checked before anything runs
     t0 = time.perf_counter()
-    rows, instances = ps.run_per_slot_study(
-        sc, backends, policy=policy, planner=planner, seed=seed,
-        duration_s=QUICK_DURATION_S if quick else None)
+    with progress_bar("slots: every backend on every slot", enabled=progress) as bar:
+        rows, instances = ps.run_per_slot_study(
+            sc, backends, policy=policy, planner=planner, seed=seed,
+            duration_s=QUICK_DURATION_S if quick else None, progress=bar.step)
     wall = time.perf_counter() - t0
     inputs = {"scenario": sc.name, "file": None if file is None else str(file),
               "backends": list(backends), "policy": policy, "planner": planner, "seed": seed,

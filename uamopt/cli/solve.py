@@ -29,6 +29,7 @@ from uamopt.backends import profiles
 from uamopt.cli.common import EXIT_FAILED, EXIT_OK
 from uamopt.errors import InputError
 from uamopt.io import stdout_to_stderr
+from uamopt.progress import progress_bar
 from uamopt.result import FEAS_TOL, Result, finalize
 
 
@@ -94,7 +95,7 @@ def solve_one(file: str | Path, solver: str | None = None, json_out: bool = Fals
 
 
 def compare_many(file: str | Path, solvers: list[str], repeat: int = 1,
-                 json_out: bool = False) -> int:
+                 json_out: bool = False, progress: bool = False) -> int:
     """``uamopt compare FILE --solvers a,b [--repeat K] [--json]``; returns the exit code.
 
     One row per solver on the same model: status, fun, max_violation (the model's own
@@ -109,17 +110,21 @@ def compare_many(file: str | Path, solvers: list[str], repeat: int = 1,
     sc, model = _load(file)
     resolved = [profiles.resolve(s, model.family) for s in specs]  # all errors first
     rows = []
-    for backend, settings, label in resolved:
-        times, res = [], None
-        for _ in range(repeat):
-            with stdout_to_stderr():  # solver logs never mix with the table / JSON
-                res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
-            times.append(res.solve_time_s)
-        assert res is not None
-        row = _row(sc.name, sc.family, label, res, model)
-        row["solve_time_s"] = statistics.median(times)
-        row["repeat"] = repeat
-        rows.append(row)
+    with progress_bar(f"compare on {sc.name}", len(resolved) * repeat,
+                      enabled=progress) as bar:
+        for backend, settings, label in resolved:
+            times, res = [], None
+            for _ in range(repeat):
+                bar.update(description=f"compare on {sc.name}: {label}")
+                with stdout_to_stderr():  # solver logs never mix with the table / JSON
+                    res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
+                times.append(res.solve_time_s)
+                bar.advance()
+            assert res is not None
+            row = _row(sc.name, sc.family, label, res, model)
+            row["solve_time_s"] = statistics.median(times)
+            row["repeat"] = repeat
+            rows.append(row)
     feasible = [r["max_violation"] <= FEAS_TOL and np.isfinite(r["fun"]) for r in rows]
     best = min((r["fun"] for r, ok in zip(rows, feasible, strict=True) if ok), default=None)
     for r, ok in zip(rows, feasible, strict=True):

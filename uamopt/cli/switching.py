@@ -22,7 +22,7 @@ DEFAULT_FILE = Path(__file__).resolve().parents[1] / "data" / "problems" / "scen
 
 
 def run_switching(file: Path | None, out: Path, every_s: float = 2.0, seed: int = 0,
-                  policy: str = "gradient", quick: bool = False) -> int:
+                  policy: str = "gradient", quick: bool = False, progress: bool = False) -> int:
     from uamopt import scenario as scenario_mod
     from uamopt.report.switching import write_switching
     from uamopt.study import switching as sw
@@ -36,7 +36,8 @@ def run_switching(file: Path | None, out: Path, every_s: float = 2.0, seed: int 
     sc = scenario_mod.load(path)
     t0 = time.perf_counter()
     rows = sw.compare_switching(sc, seed=seed, every_s=every_s, sim_policy=policy,
-                                duration_s=QUICK_DURATION_S if quick else None)
+                                duration_s=QUICK_DURATION_S if quick else None,
+                                progress=progress)
     inputs = dict(scenario=sc.name, file=str(path), every_s=every_s, seed=seed, policy=policy,
                   quick=quick, wall_time_s=time.perf_counter() - t0)
     for p in write_switching(out, rows, inputs):

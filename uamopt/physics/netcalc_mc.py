@@ -23,6 +23,7 @@ per-replication estimates (batch means), never larger than the packet count.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -141,15 +142,22 @@ def simulate_scheme(scheme: Scheme, nc: Netcalc, loads_mbps: np.ndarray, delays_
 
 def simulate(nc: Netcalc, loads_mbps: np.ndarray | None = None,
              delays_s: np.ndarray | None = None, *, n_packets: int = 20_000, n_reps: int = 8,
-             seed: int = 0, level: float = 0.95) -> dict[str, SimResult]:
+             seed: int = 0, level: float = 0.95,
+             done: Callable[[str], None] | None = None) -> dict[str, SimResult]:
     """Simulate all three schemes (one seeded ``numpy.random.Generator``).
 
     ``level`` is the confidence level of each interval; to check a bound at many
     (load, delay) points at once use a Bonferroni level ``1 - alpha / n_points``.
+    ``done(scheme)`` is called after each scheme (a progress bar).
     """
     rng = np.random.default_rng(seed)
     loads = np.asarray(nc.loads_mb if loads_mbps is None else loads_mbps, dtype=float)
     d = np.asarray(nc.delay_grid_s if delays_s is None else delays_s, dtype=float)
     sc = schemes(nc)
-    return {name: simulate_scheme(sc[name], nc, loads, d, n_packets=n_packets,
-                                  n_reps=n_reps, rng=rng, level=level) for name in SCHEMES}
+    out = {}
+    for name in SCHEMES:
+        out[name] = simulate_scheme(sc[name], nc, loads, d, n_packets=n_packets,
+                                    n_reps=n_reps, rng=rng, level=level)
+        if done is not None:
+            done(name)
+    return out

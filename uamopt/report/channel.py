@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 from uamopt.io import atomic_savefig, atomic_write_csv, mbps, time_stamp
+from uamopt.progress import Bar, progress_bar
 from uamopt.scenario import Scenario
 from uamopt.study.channel import CASES, rates_by_case
 
@@ -18,11 +19,18 @@ def rate_column(scheme_label: str) -> str:
     return f"rate_{name}_mbps"
 
 
-def write_channel_report(sc: Scenario, out_dir: Path) -> list[Path]:
-    """Write ``channel_<case>.csv`` and ``channel.png`` into ``out_dir``; the paths."""
+def write_channel_report(sc: Scenario, out_dir: Path, progress: bool = False) -> list[Path]:
+    """Write ``channel_<case>.csv`` and ``channel.png`` into ``out_dir``; the paths.
+    ``progress``: a bar on stderr (the rates, each case, the figure)."""
+    with progress_bar("channel: rates", len(CASES) + 2, enabled=progress, eta=False) as bar:
+        return _write(sc, out_dir, bar)
+
+
+def _write(sc: Scenario, out_dir: Path, bar: Bar) -> list[Path]:
     import matplotlib.pyplot as plt
 
     t, rates, tracks = rates_by_case(sc)
+    bar.advance(description="channel: files and figure")
     written: list[Path] = []
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), sharey=False)
     for ax, case in zip(axes, CASES):
@@ -39,9 +47,11 @@ def write_channel_report(sc: Scenario, out_dir: Path) -> list[Path]:
         ax.set_xlabel("t [s]")
         ax.set_ylabel("data rate [Mb/s]")
         ax.grid(alpha=0.3)
+        bar.advance()
     axes[0].legend(fontsize=7)
     fig.suptitle("Data rate from the BS to the high-layer aircraft (straight flight, Fig. 9 setting)")
     fig.tight_layout()
     written.append(atomic_savefig(fig, out_dir / "channel.png", dpi=120))
     plt.close(fig)
+    bar.advance()
     return written

@@ -38,6 +38,7 @@ from uamopt.physics.netcalc import (
     schemes,
 )
 from uamopt.physics.netcalc_mc import simulate
+from uamopt.progress import Bar, progress_bar
 
 _log = logging.getLogger(__name__)
 
@@ -176,14 +177,22 @@ def _plot(path: Path, nc: Any, b: Bounds, panel_loads: np.ndarray, eps: np.ndarr
 
 
 def write_delay_bounds(scenario: Any, out_dir: Path, *, quick: bool = False,
-                       seed: int = 0) -> dict[str, Any]:
+                       seed: int = 0, progress: bool = False) -> dict[str, Any]:
     """Compute Fig. 8's data for ``scenario.netcalc`` and write CSV, PNG, claims.json.
 
     ``quick`` shrinks the simulation (fewer loads and packets) and the claims' load
     grid; the bounds are always computed on every load of ``loads_mb``. Returns a
     summary: paths written, the claims, tightness of each bound against the
-    simulation, and timings (s).
+    simulation, and timings (s). ``progress``: a bar on stderr, one unit per bound
+    method, Monte-Carlo scheme, the claims' grid and the figure.
     """
+    with progress_bar("delay bounds", len(METHODS) + len(SCHEMES) + 2, enabled=progress,
+                      eta=False) as bar:  # phases of unequal length
+        return _write_delay_bounds(scenario, out_dir, quick, seed, bar)
+
+
+def _write_delay_bounds(scenario: Any, out_dir: Path, quick: bool, seed: int,
+                        bar: Bar) -> dict[str, Any]:
     t_start = time.perf_counter()
     nc = scenario.netcalc
     out_dir = Path(out_dir)  # created by the first write (uamopt.io), once all is computed
@@ -192,7 +201,11 @@ def write_delay_bounds(scenario: Any, out_dir: Path, *, quick: bool = False,
     d_grid = np.asarray(nc.delay_grid_s, dtype=float)
 
     _log.info("delay bounds: %d loads x %d server bounds", loads.size, len(METHODS))
-    bounds = {m: scheme_bounds(nc, loads, method=m) for m in METHODS}  # type: ignore[arg-type]
+    bounds = {}
+    for m in METHODS:
+        bar.update(description=f"delay bounds: {m} bound")
+        bounds[m] = scheme_bounds(nc, loads, method=m)  # type: ignore[arg-type]
+        bar.advance()
     t_bounds = time.perf_counter() - t_start
 
     # Panels (a)-(c): delay bound against failure probability at a few loads.
@@ -217,14 +230,16 @@ def write_delay_bounds(scenario: Any, out_dir: Path, *, quick: bool = False,
     # family-wise 95 % statement over every simulated (scheme, load, delay).
     level = 1 - 0.05 / (len(SCHEMES) * sim_loads.size * d_grid.size)
     _log.info("delay bounds: Monte-Carlo check at %d loads", len(sim_loads))
+    bar.update(description="delay bounds: Monte-Carlo check")
     sim = simulate(nc, sim_loads, d_grid, n_packets=n_packets, n_reps=n_reps, seed=seed,
-                   level=level)
+                   level=level, done=lambda _: bar.advance())
     t_sim = time.perf_counter() - t0
     k_t = int(np.searchsorted(d_grid, target - 1e-12))
     on_grid = k_t < d_grid.size and abs(d_grid[k_t] - target) < 1e-9
     if not on_grid:  # simulate the target delay itself so panel (d) is exact
+        bar.update(total=len(METHODS) + 2 * len(SCHEMES) + 2)
         sim_t = simulate(nc, sim_loads, np.array([target]), n_packets=n_packets,
-                         n_reps=n_reps, seed=seed + 1, level=level)
+                         n_reps=n_reps, seed=seed + 1, level=level, done=lambda _: bar.advance())
     sim_d = {}
     for n in SCHEMES:
         s = sim[n] if on_grid else sim_t[n]
@@ -261,7 +276,9 @@ def write_delay_bounds(scenario: Any, out_dir: Path, *, quick: bool = False,
 
     # Claims on a fine load grid reaching past every scheme's saturation.
     lc = _claims_loads(nc, quick)
+    bar.update(description="delay bounds: claims")
     bc = scheme_bounds(nc, lc, method="union").at(target)
+    bar.advance()
     p_claims = {n: bc[n][:, 0] for n in SCHEMES}
     sim_cross = {n: _crossing(sim_loads, sim_d[n]["p"], 0.2) for n in SCHEMES}
     note = "simulation crosses P = 0.2 at " + ", ".join(
@@ -288,7 +305,9 @@ def write_delay_bounds(scenario: Any, out_dir: Path, *, quick: bool = False,
     _write_csv(files["bound_vs_sim"],
                ["scheme", "load_mbps", "delay_s", "bound_union", "bound_mgf", "bound_martingale",
                 "sim_p", "sim_lo", "sim_hi"], rows_bs)
+    bar.update(description="delay bounds: fig8.png")
     _plot(files["png"], nc, bounds["union"], panel_loads, eps, abc, p_d, sim_loads, sim_d)
+    bar.advance()
     atomic_write_text(files["claims"], json.dumps(claims, indent=2, allow_nan=False) + "\n")
     return {
         "files": {k: str(v) for k, v in files.items()},

@@ -65,7 +65,9 @@ def aircraft_legend(fig: Any, colors: Sequence[Any], layers: Sequence[int]) -> N
 
     handles = [Line2D([], [], color=c, lw=1.5) for c in colors]
     labels = [f"aircraft {i} (layer {int(lay)})" for i, lay in enumerate(layers)]
-    fig.legend(handles, labels, loc="outside right center", fontsize=7, frameon=False)
+    rows = max(1, int(fig.get_figheight() * 5.5))  # entries of 7 pt that fit the height
+    fig.legend(handles, labels, loc="outside right center", fontsize=7, frameon=False,
+               ncol=-(-len(labels) // rows))
 
 
 def _all_zero(values: np.ndarray) -> bool:
@@ -165,6 +167,7 @@ def plot_velocity(flight: Any, component: int, ax: Any = None, *,
     v = np.where(np.asarray(flight.active), flight.vel[..., component], np.nan)
     if _all_zero(v):
         _say_zero(ax)
+        ax.set_xlim(float(flight.t_s[0]), float(flight.t_s[-1]))  # the other panel's t
     else:
         for i in range(v.shape[1]):
             ax.plot(flight.t_s, v[:, i], **_line_kw(colors, i, lw))
@@ -199,12 +202,33 @@ def plot_field(t_s: np.ndarray, values: np.ndarray, title: str, ax: Any = None, 
         return ax
     for i in range(values.shape[1]):
         ax.plot(t_s, values[:, i], **_line_kw(colors, i, lw))
+    _clip_outlier(ax, t_s, values)
     if fleet_mean:
         with np.errstate(all="ignore"):
             ax.plot(t_s, np.nanmean(values, axis=1), color="k", lw=2.0, label="fleet mean")
     ax.set(title=title, xlabel="t [s]")
     ax.title.set_fontsize(9)
     return ax
+
+
+OUTLIER = 20.0  # a peak this many times the 99th percentile would flatten every other line
+
+
+def _clip_outlier(ax: Any, t_s: np.ndarray, values: np.ndarray) -> None:
+    """Keep the bulk readable when a few samples dwarf it (a repulsive field at a near
+    collision, a start in conflict): the y axis ends above the 99th percentile and the
+    panel says where the peak is and how high."""
+    v = np.asarray(values, dtype=float)
+    fin = v[np.isfinite(v)]
+    if fin.size < 100:
+        return
+    lo, p99, top = float(fin.min()), float(np.percentile(fin, 99)), float(fin.max())
+    if not top > OUTLIER * max(abs(p99), 1e-12):
+        return
+    k, i = np.unravel_index(np.nanargmax(np.where(np.isfinite(v), v, -np.inf)), v.shape)
+    ax.set_ylim(min(lo, 0.0), 1.5 * p99)
+    ax.text(0.98, 0.95, f"off scale: peak {top:.3g} (aircraft {i}, t = {t_s[k]:.1f} s)",
+            transform=ax.transAxes, ha="right", va="top", fontsize=7, color="0.3")
 
 
 def plot_fields(flight: Any, weights: np.ndarray, axes: Any = None, *,

@@ -16,6 +16,7 @@ from typing import Any
 
 from uamopt.io import atomic_write_csv, atomic_write_json, atomic_write_text, time_stamp
 from uamopt.params import point_xy
+from uamopt.progress import progress_bar
 from uamopt.report import figures
 from uamopt.report.delay import write_delay_bounds
 from uamopt.scenario import Scenario
@@ -172,10 +173,11 @@ def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict
 
 
 # ----------------------------------------------------------------------- reproduce
-def fig8(sc: Scenario, folder: Path, *, quick: bool, seed: int) -> list[Claim]:
+def fig8(sc: Scenario, folder: Path, *, quick: bool, seed: int,
+         progress: bool = False) -> list[Claim]:
     """Write Fig. 8 (:func:`uamopt.report.delay.write_delay_bounds`) into ``folder``; its
     claims as :func:`uamopt.study.reproduce.fig8_claims` states them."""
-    rep = write_delay_bounds(sc, folder, quick=quick, seed=seed)
+    rep = write_delay_bounds(sc, folder, quick=quick, seed=seed, progress=progress)
     with open(folder / "fig8_abc.csv", encoding="utf-8") as fh:
         return fig8_claims(rep["claims"], list(csv.DictReader(fh)))
 
@@ -191,7 +193,7 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     quick : :data:`QUICK` (a few minutes on 2 cores) instead of :data:`FULL`.
     seed : base seed; flights use ``seed .. seed + n - 1``.
     workers : processes for the flights and the study (default: the CPU count).
-    progress : a progress bar for the study (stderr).
+    progress : progress bars on stderr (Fig. 8, the flights, the studies).
     profile : overrides ``quick`` (tests use :data:`TINY`).
     scenario : the base scenario (default: the paper preset).
 
@@ -210,7 +212,7 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
 
     t0 = time.perf_counter()
     _log.info("reproduce (%s): Fig. 8, delay bounds and their Monte-Carlo check", prof.name)
-    claims = fig8(sc, out / "fig8", quick=prof.delay_quick, seed=seed)
+    claims = fig8(sc, out / "fig8", quick=prof.delay_quick, seed=seed, progress=progress)
     timing["fig8 (delay bounds + Monte Carlo)"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -219,7 +221,9 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     jobs += [(c, DEFAULT_SCHEME, s) for c in CONFIGS for s in seeds[1:]]
     _log.info("reproduce: Fig. 9-12, %d flights of %g s on %d worker(s)", len(jobs),
               prof.flight_s, nw)
-    flights = fly(sc, jobs, duration_s=prof.flight_s, planner=prof.planner, workers=nw)
+    with progress_bar("Fig. 9-12 flights", len(jobs), enabled=progress) as bar:
+        flights = fly(sc, jobs, duration_s=prof.flight_s, planner=prof.planner, workers=nw,
+                      done=bar.advance)
     jam = config_scenario(sc, "interference").interference
     assert jam is not None  # the "interference" configuration always has an interferer
     timing["fig9-12 flights"] = time.perf_counter() - t0

@@ -12,7 +12,8 @@ Files (each written atomically: temporary file in the same directory, then ``os.
 * ``timings.json``: its wall-clock numbers (:func:`uamopt.io.split_timings`);
 * ``trajectories.png`` (Fig. 10 as a space-time plot per layer: x against t, conflicts
   and switches marked), ``velocity.png`` (Fig. 11 a, b), ``fields.png``
-  (Fig. 12 a-f), ``data_rate.png`` (Fig. 9-like); ``animation.gif`` with ``animate``.
+  (Fig. 12 a-f), ``data_rate.png`` (Fig. 9-like, with the pairing that explains where a
+  line stops or jumps); ``animation.gif`` with ``animate``.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from uamopt.fleet import SWITCHING
 from uamopt.io import atomic_write, atomic_write_text, mbps, split_timings, time_stamped
 from uamopt.params import FIELD_NAMES, field_weights
+from uamopt.progress import progress_bar
 from uamopt.report import figures
 from uamopt.sim import metrics as metrics_mod
 
@@ -79,7 +81,10 @@ def _figures(log, sc, out: Path, title: str) -> list[Path]:
                                 lw=1.0 if few else 0.4)
         ax.set_ylabel(f"x [m], layer {lay}\n({sc.layers.heights_m[lay]:.0f} m)")
     axes[0, 0].legend(loc="upper left", fontsize=7, ncol=5)
-    axes[0, 0].set_title(f"Space-time per layer ({title})", fontsize=9)
+    n_conf = sum(1 for e in log.events if e["type"] == "conflict_start")
+    n_sw = sum(1 for e in log.events if e["type"] == "start")
+    axes[0, 0].set_title(f"Space-time per layer ({title}): {n_conf} conflict episodes, "
+                         f"{n_sw} switches started", fontsize=9)
     axes[-1, 0].set_xlabel("t [s]")
     paths.append(figures.save(fig, out / "trajectories.png"))
 
@@ -100,23 +105,78 @@ def _figures(log, sc, out: Path, title: str) -> list[Path]:
         figures.aircraft_legend(fig, colors, log.layer[0])
     paths.append(figures.save(fig, out / "fields.png"))
 
-    # Fig. 9-like: data rate of the high-layer aircraft
-    fig, ax = plt.subplots(figsize=(9, 4))
-    r = mbps(np.where(log.active, log.rate_bps, np.nan))
-    t = log.t_s
-    for i in range(n):
-        if np.any(np.isfinite(r[:, i])):
-            ax.plot(t, r[:, i], lw=1.0, color=colors[i], label=f"aircraft {i}" if few else None)
-    if few and np.any(np.isfinite(r)):
-        ax.legend(fontsize=7, ncol=2)
-    ax.set(xlabel="t [s]", ylabel="data rate [Mb/s]",
-           title=f"Data rate BS -> high-layer aircraft via RIS ({sc.ris.mounting}, "
-                 f"{sc.ris.phase_scheme})")
-    paths.append(figures.save(fig, out / "data_rate.png"))
+    # Fig. 9-like: data rate of the high-layer aircraft, and who serves whom
+    paths.append(_rate_figure(log, sc, out, colors, few))
     return paths
 
 
-def _animation(log, sc, out: Path, max_frames: int = 120) -> Path:
+LEGEND_MAX = 10  # data_rate.png: aircraft named in the legend / carriers on the y axis
+
+
+def _rate_figure(log, sc, out: Path, colors: list[Any], few: bool) -> Path:
+    """data_rate.png: (a) the rate of each served high-layer aircraft, (b) the RIS carrier
+    serving it. A line stops where the aircraft has no carrier (every large slot the
+    planner pairs by best capacity, one aircraft per carrier, among the 2 nearest carriers
+    ahead and behind, docs/simulator.md "Planner": an aircraft ahead of the carriers can be
+    left out) or leaves the airspace; a jump is a change of carrier."""
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    t = log.t_s
+    r = mbps(np.where(log.active, log.rate_bps, np.nan))
+    srv = np.where(log.active, log.server, -1)
+    airborne = sc.ris.mounting != "stationary"
+    if airborne:
+        fig, (ax, ax_s) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, height_ratios=(3, 2),
+                                       layout="constrained")
+    else:
+        fig, ax = plt.subplots(figsize=(9, 4), layout="constrained")
+    exits = {int(e["aircraft"]): int(e["step"]) for e in log.events if e["type"] == "exit"}
+    ever = np.flatnonzero(np.isfinite(r).any(axis=0))
+    named = ever.size <= LEGEND_MAX  # a legend entry per aircraft only while it is readable
+    for i in ever:
+        served = np.isfinite(r[:, i])
+        kw = {"color": colors[i], "lw": 1.0}
+        ax.plot(t, r[:, i], label=f"aircraft {i}" if named else None, **kw)
+        if not few:
+            continue
+        s = srv[:, i]
+        new = np.flatnonzero(served[1:] & served[:-1] & (s[1:] != s[:-1])) + 1
+        ax.plot(t[new], r[new, i], "o", ms=3.5, **kw)
+        lost = np.flatnonzero(served[:-1] & ~served[1:])  # last sample served
+        gone = np.array([k for k in lost if exits.get(int(i)) == int(k) + 1], dtype=np.int64)
+        left = np.setdiff1d(lost, gone)
+        ax.plot(t[left], r[left, i], "x", ms=5, mew=1.3, **kw)
+        ax.plot(t[gone], r[gone, i], ">", ms=5, **kw)
+        if airborne:
+            ax_s.step(t, np.where(s >= 0, s, np.nan), where="post", **kw)
+    handles, labels = ax.get_legend_handles_labels()
+    if few and ever.size:
+        marks = [("o", "served by another carrier from here"),
+                 ("x", "no carrier in reach: not served"), (">", "leaves the airspace")]
+        handles += [Line2D([], [], color="0.3", marker=m, ls="", mew=1.3) for m, _ in marks]
+        labels += [txt for _, txt in marks]
+        ax.legend(handles, labels, fontsize=7, ncol=2)
+    ax.set(ylabel="data rate [Mb/s]",
+           title=f"Data rate BS -> high-layer aircraft via RIS ({sc.ris.mounting}, "
+                 f"{sc.ris.phase_scheme})")
+    if airborne:
+        carriers = sorted({int(c) for c in np.unique(srv) if c >= 0})
+        if len(carriers) <= LEGEND_MAX:
+            ax_s.set_yticks(carriers, [f"aircraft {c}" for c in carriers])
+            ax_s.set_ylabel("served by RIS carrier")
+        else:
+            ax_s.set_ylabel("served by RIS carrier\n(aircraft index)")
+        ax_s.set_xlabel("t [s]")
+        ax_s.set_title("pairing: every large slot, by best capacity, one aircraft per carrier "
+                       "(docs/simulator.md, Planner)", fontsize=8)
+        ax_s.grid(alpha=0.3)
+    else:
+        ax.set_xlabel("t [s]")
+    return figures.save(fig, out / "data_rate.png")
+
+
+def _animation(log, sc, out: Path, max_frames: int = 120, progress: bool = False) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
 
@@ -154,7 +214,9 @@ def _animation(log, sc, out: Path, max_frames: int = 120) -> Path:
     anim = FuncAnimation(fig, draw, frames=frames, blit=False)
     fps = max(1, int(round(len(frames) / max(log.t_s[-1], 1e-9))))
     path = out / "animation.gif"
-    atomic_write(path, lambda p: anim.save(str(p), writer=PillowWriter(fps=min(fps * 2, 20))))
+    with progress_bar("animation.gif", len(frames), enabled=progress) as bar:
+        atomic_write(path, lambda p: anim.save(str(p), writer=PillowWriter(fps=min(fps * 2, 20)),
+                                               progress_callback=bar.frame))
     plt.close(fig)
     return path
 
@@ -175,15 +237,9 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     sim = Simulator(scenario, policy=policy, planner=planner, switching=switching, seed=seed)
     t0 = time.perf_counter()
     n_steps = sim.n_steps
-    if progress and n_steps * sim.state.n >= 2000:
-        from rich.console import Console
-        from rich.progress import Progress
-
-        with Progress(console=Console(stderr=True), transient=True) as bar:
-            task = bar.add_task(f"simulate ({policy}, {planner})", total=n_steps + 1)
-            log = sim.run(lambda k, n: bar.update(task, completed=k + 1))
-    else:
-        log = sim.run()
+    show = progress and n_steps * sim.state.n >= 2000  # a short flight is done at once
+    with progress_bar(f"simulate ({policy}, {planner})", n_steps + 1, enabled=show) as bar:
+        log = sim.run(bar.step)
     wall = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)  # only once the flight ended well (SimulationError)
     files: list[Path] = []
@@ -201,8 +257,10 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
 
     m = metrics_mod.summary(log, a_max=scenario.dynamics.a_max_mps2)
     if planner != "none":
-        base = Simulator(scenario, policy=policy, planner="none", switching=switching,
-                         seed=seed).run()
+        with progress_bar("the same flight without planner (rate gain)", n_steps + 1,
+                          enabled=show) as bar:
+            base = Simulator(scenario, policy=policy, planner="none", switching=switching,
+                             seed=seed).run(bar.step)
         rate0 = metrics_mod.mean_rate(base)
         r0 = None if rate0 is None else float(mbps(rate0))
     else:
@@ -220,7 +278,7 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     title = f"{scenario.name}, {policy}, {planner}, switching {'on' if switching else 'off'}"
     files.extend(_figures(log, scenario, out, title))
     if animate:
-        files.append(_animation(log, scenario, out))
+        files.append(_animation(log, scenario, out, progress=progress))
     mpath, tpath = out / "metrics.json", out / "timings.json"
     m["files"] = [str(p) for p in [*files, mpath, tpath]]
     # Wall-clock numbers in their own file: metrics.json is the same bytes for the same

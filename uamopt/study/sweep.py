@@ -23,7 +23,7 @@ import multiprocessing
 import os
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -33,6 +33,7 @@ from typing import Any
 from uamopt.errors import InputError
 from uamopt.io import atomic_write_csv, atomic_write_json, folder_lock, is_temp
 from uamopt.io import check_out_dir as io_check_out_dir
+from uamopt.progress import progress_bar
 from uamopt.study.cases import Case, expand
 from uamopt.study.kinds import CRASHED, RESULT_COLUMNS, record, run_case
 from uamopt.study.spec import Study, canonical_json
@@ -146,14 +147,24 @@ def _cell(v: Any) -> Any:
 
 
 # ---------------------------------------------------------------------- executors
-def pool_map(fn: Callable[[Any], Any], items: list[Any], workers: int) -> list[Any]:
-    """``[fn(x) for x in items]`` in up to ``workers`` spawned processes, in order."""
+def pool_map(fn: Callable[[Any], Any], items: list[Any], workers: int,
+             done: Callable[[], None] | None = None) -> list[Any]:
+    """``[fn(x) for x in items]`` in up to ``workers`` spawned processes, in order;
+    ``done()`` after each result (a progress bar)."""
+    def each(results: Iterable[Any]) -> list[Any]:
+        out = []
+        for r in results:
+            out.append(r)
+            if done is not None:
+                done()
+        return out
+
     if workers <= 1 or len(items) <= 1:
-        return [fn(x) for x in items]
+        return each(fn(x) for x in items)
     ctx = multiprocessing.get_context("spawn")  # no fork of a process holding threads
     with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx,
                              initializer=exit_with_parent, initargs=(os.getpid(),)) as ex:
-        return list(ex.map(fn, items))
+        return each(ex.map(fn, items))
 
 
 @contextmanager
@@ -283,35 +294,16 @@ def run(study: Study, out: Path, *, workers: int | None = None, scheduler: str |
             atomic_write_json(out / "study.json", _identity(study, cases))
         cases_dir = out / "cases"
         cases_dir.mkdir(parents=True, exist_ok=True)
-        with _progress_bar(progress, len(cases), len(done), study.spec.name) as advance:
+        with progress_bar(f"study {study.spec.name}", len(cases), enabled=progress,
+                          completed=len(done), transient=False) as bar:
             for rec in submit(pending) if pending else iter(()):
                 # the name is the case id of this process's case list (_future_record)
                 atomic_write_json(cases_dir / f"{rec['case_id']}.json", rec)
                 records[rec["case_id"]] = rec
                 n_run += 1
-                advance()
+                bar.advance()
     header, rows = table(study, cases, records)
     csv_path = atomic_write_csv(out / "results.csv", header, rows)
     n_crashed = sum(1 for r in records.values() if r.get("status") == CRASHED)
     return Outcome(n_cases=len(cases), n_skipped=len(done), n_run=n_run, n_crashed=n_crashed,
                    results_csv=csv_path, out=out)
-
-
-@contextmanager
-def _progress_bar(enabled: bool, total: int, completed: int, name: str
-                  ) -> Iterator[Callable[[], None]]:
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), TimeRemainingColumn(),
-                  console=Console(stderr=True), disable=not enabled, transient=False) as bar:
-        task = bar.add_task(f"study {name}", total=total, completed=completed)
-        yield lambda: bar.advance(task)

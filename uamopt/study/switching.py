@@ -19,10 +19,11 @@ no step observers yet). Rows are plain dicts (:data:`COLUMNS`).
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
+
+from uamopt.progress import Bar, progress_bar
 
 __all__ = ["COLUMNS", "POLICIES", "compare_switching", "summarise"]
 
@@ -70,9 +71,10 @@ def _fork(sc, state, policy: str, horizon_s: float, seed: int, sim_policy: str,
 
 
 def compare_switching(sc, *, seed: int = 0, every_s: float = 2.0, duration_s: float | None = None,
-                      sim_policy: str = "gradient", max_states: int | None = None
-                      ) -> list[dict[str, Any]]:
-    """Rows (:data:`COLUMNS`) for the decision states of one reference flight of ``sc``."""
+                      sim_policy: str = "gradient", max_states: int | None = None,
+                      progress: bool = False) -> list[dict[str, Any]]:
+    """Rows (:data:`COLUMNS`) for the decision states of one reference flight of ``sc``
+    (``progress``: a bar on stderr, the reference flight, then the forks)."""
     from uamopt.physics.safety import pair_flags
     from uamopt.sim import Simulator
 
@@ -90,21 +92,28 @@ def compare_switching(sc, *, seed: int = 0, every_s: float = 2.0, duration_s: fl
         return update(st, front_c, rear_c, rng, t_s, pairs, d_safe)
 
     sim.switcher.update = capture  # type: ignore[method-assign]  # wrapped to keep the states
-    sim.run()
+    with progress_bar("switching: reference flight", enabled=progress, eta=False) as bar:
+        sim.run(bar.step)
+        bar.update(0, total=len(kept) * len(POLICIES),
+                   description="switching: forks from the decision states")
+        return _rows(sc, sim, kept, seed, sim_policy, bar)
+
+
+def _rows(sc, sim, kept, seed: int, sim_policy: str, bar: Bar) -> list[dict[str, Any]]:
+    ref = sim.sc
     rows = []
     horizon = ref.layer_switching.assignment_horizon_s
     for step, state, (f, lead, ds) in kept:
-        t0 = time.perf_counter()
         dec = sim.switcher.decide(state.copy(), (f, lead), ds)
         row: dict[str, Any] = dict(
             t_s=step * ref.time.dt_s, step=step, n_candidates=int(dec.candidates.size),
             milp_status=dec.status, milp_solve_time_s=dec.solve_time_s,
             milp_n_switch=int(np.count_nonzero(dec.target >= 0)),
             predicted_conflict_s=dec.predicted_conflict_s, predicted_stay_s=dec.predicted_stay_s)
-        del t0
         for p in POLICIES:
             r = _fork(sc, state, p, horizon, seed + step, sim_policy, dec.candidates)
             row.update({f"{p}_{k}": v for k, v in r.items()})
+            bar.advance()
         rows.append(row)
     return rows
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -87,14 +87,16 @@ def with_generator_seed(aircraft: dict[str, Any], seed: int) -> dict[str, Any]:
 
 
 def fly(sc: Scenario, jobs: Iterable[tuple[str, str, int]], *, duration_s: float,
-        planner: str = "pso", workers: int = 1) -> dict[tuple[str, str, int], Flight]:
-    """Fly each (config, scheme, seed) job of ``sc``; returns the flights by job."""
+        planner: str = "pso", workers: int = 1, done: Callable[[], None] | None = None
+        ) -> dict[tuple[str, str, int], Flight]:
+    """Fly each (config, scheme, seed) job of ``sc``; returns the flights by job
+    (``done()`` after each flight: a progress bar)."""
     jobs = list(jobs)
     args = []
     for config, scheme, seed in jobs:
         s, p = scheme_cases(config_scenario(sc, config), scheme, planner)
         args.append((instance_mapping(s), config, scheme, int(seed), p, float(duration_s)))
-    return dict(zip(jobs, pool_map(fly_one, args, workers), strict=True))
+    return dict(zip(jobs, pool_map(fly_one, args, workers, done), strict=True))
 
 
 def fleet_rate(f: Flight, noint: bool = False) -> np.ndarray:
