@@ -165,3 +165,145 @@ def test_time_references_and_previous_acceleration_reach_the_condensed_qp():
     a.update(batch)
     b.update(batch)
     _agree(a, get("daqp").solve(a, {}), get("osqp").solve(b, HIGH))
+
+
+# ------------------------------------------------------------ the QP over the inputs
+def _inputs_model(scn, batch, **kw):
+    from uamopt.formulations.cpf_condensed import CpfInputQp
+
+    md = CpfInputQp(scn, batch.m, **kw)
+    md.update(batch)
+    return md
+
+
+def _agree_inputs(md, r, full, ref):
+    """As :func:`_agree`, between the inputs model's answer and OSQP's on the full space."""
+    assert r.status is Status.OPTIMAL and ref.status is Status.OPTIMAL
+    assert r.max_violation <= 1e-6
+    assert abs(r.fun - ref.fun) <= 1e-6 * max(1.0, abs(ref.fun))
+    np.testing.assert_allclose(md.first_accelerations(r.x), full.first_accelerations(ref.x),
+                               atol=1e-4, rtol=0)
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_inputs_model_agrees_with_osqp_on_the_instances(path):
+    full = build(scenario.load(path))
+    md = _inputs_model(scenario.load(path), full.batch, horizon_steps=full.n)
+    _agree_inputs(md, get("daqp").solve(md, {}), full, get("osqp").solve(full, HIGH))
+
+
+@pytest.mark.parametrize(("m", "gap"), [(1, (120.0, 250.0)), (40, (150.0, 300.0)),
+                                        (40, (20.0, 100.0))],
+                         ids=["one", "separated", "conflict"])
+def test_inputs_model_receding_steps_with_references(m, gap):
+    """The policy's model (step parameters, affine maps, cached working sets) against
+    OSQP polished on the full space, over receding steps, with time references, per-step
+    speed targets and the previous acceleration, in and out of conflict."""
+    import dataclasses
+
+    scn = scenario.default()
+    rng = np.random.default_rng(m + int(gap[0]) + 1)
+    n, dt = scn.cpf.horizon_steps, scn.time.dt_s
+    batch = random_traffic(rng, scn, m, gap_m=gap)
+    md = None
+    slack, counts = 0.0, []
+    for _ in range(3):
+        kt = dt * np.arange(1, n + 1)
+        batch = dataclasses.replace(
+            batch, goal_x_ref=batch.pos[:, :1] + (batch.vel[:, :1] + 2.0) * kt,
+            speed_ref=np.where(rng.uniform(size=(m, n)) < 0.5, 50.0, np.nan),
+            accel_prev=rng.uniform(-1.0, 1.0, (m, 2)))
+        full = cpf_qp.CpfQp(scn, m)
+        full.update(batch)
+        if md is None:
+            md = _inputs_model(scn, batch)
+        else:
+            md.update(batch)
+        r = get("daqp").solve(md, {})
+        _agree_inputs(md, r, full, get("osqp").solve(full, HIGH))
+        counts.append((r.extras["n_warm"], r.extras["n_daqp"]))
+        slack = max(slack, float(md.slacks(r.x).max()))
+        acc = md.first_accelerations(r.x)
+        pos = batch.pos + dt * batch.vel + 0.5 * dt * dt * acc
+        vel = np.clip(batch.vel + dt * acc, [0.0, -np.inf], [scn.dynamics.v_max_mps, np.inf])
+        batch = cpf_qp.make_batch(pos, vel, batch.layer, goal=batch.goal,
+                                  consensus_range_m=scn.cpf.consensus_range_m)
+    assert counts[0][1] >= 1  # the first step needed DAQP (cold working sets)
+    if gap[1] <= 100.0:
+        assert slack > 1.0
+    else:
+        assert slack < 1e-6
+
+
+def test_parametric_maps_equal_the_condensed_full_space_data():
+    """f, lo, up from the step parameters through the per-pattern maps equal those
+    condensed from the full-space q, l, u, on traffic with all 16 presence patterns; and
+    the inputs model's evaluate equals the full model's on the expanded point."""
+    import dataclasses
+
+    scn = scenario.default()
+    rng = np.random.default_rng(21)
+    m, n = 96, scn.cpf.horizon_steps
+    batch = random_traffic(rng, scn, m, gap_m=(40.0, 250.0))
+    code = np.arange(m) % 16
+    nan = np.nan
+    batch = dataclasses.replace(
+        batch,
+        front_x=np.where(code & 1, batch.pos[:, 0] + 150.0, nan),
+        front_vx=np.where(code & 1, 55.0, nan),
+        rear_x=np.where(code & 2, batch.pos[:, 0] - 130.0, nan),
+        rear_vx=np.where(code & 2, 60.0, nan),
+        consensus_v=np.where((code & 4)[:, None] > 0, [[58.0, 0.3]], nan),
+        goal=np.where((code & 8)[:, None] > 0, batch.goal, nan),
+        goal_x_ref=batch.pos[:, :1] + 57.0 * scn.time.dt_s * np.arange(1, n + 1),
+        accel_prev=rng.uniform(-1, 1, (m, 2)))
+    full = cpf_qp.CpfQp(scn, m)
+    full.update(batch)
+    generic = {tuple(g.members): g for g in CondensedCpf(full).refresh()}
+    md = _inputs_model(scn, batch)
+    groups = md.cond.refresh_params()
+    assert len(groups) == 16 and len(generic) == 16
+    for g in groups:
+        h = generic[tuple(g.members)]
+        for k in ("f", "lo", "up"):
+            a, b = getattr(g, k), getattr(h, k)
+            assert np.array_equal(np.isfinite(a), np.isfinite(b))
+            fin = np.isfinite(b)
+            np.testing.assert_allclose(a[fin], b[fin], rtol=0, atol=1e-9 * max(1.0, np.abs(b[fin]).max()))
+    r = get("daqp").solve(md, {})
+    ref = get("daqp").solve(full, {})
+    assert r.status is Status.OPTIMAL
+    u = r.x.reshape(m, -1)
+    # the full model's point with these inputs: expand through the condensed maps
+    cond = CondensedCpf(full)
+    gs = cond.refresh()
+    x_full = cond.expand({gi: u[g.members] for gi, g in enumerate(gs)})
+    fun, viol = full.evaluate(x_full)
+    assert md.evaluate(r.x)[0] == pytest.approx(fun, rel=1e-12)
+    assert viol <= 1e-6 and r.max_violation <= 1e-6
+    assert abs(r.fun - ref.fun) <= 1e-9 * abs(ref.fun)
+
+
+class _WithPositionCost(cpf_qp.CpfQp):
+    """A cost on the absolute position along x: the deviation-coordinate QP then depends
+    on where the aircraft is, which the relative parameters of the condensed maps cannot
+    represent."""
+
+    def _build_block(self) -> None:
+        super()._build_block()
+        import scipy.sparse as sp
+
+        w = np.zeros(self.nvb)
+        w[cpf_qp.VARS.index("x")::len(cpf_qp.VARS)] = 1e-3
+        self._Pb = sp.csc_matrix(self._Pb + sp.diags(w))
+
+
+def test_parametric_maps_refuse_a_qp_that_depends_on_absolute_positions():
+    from uamopt.formulations.cpf_condensed import CondensedCpf as Cond
+
+    scn = scenario.default()
+    rng = np.random.default_rng(4)
+    model = _WithPositionCost(scn, 5)
+    model.set_step(random_traffic(rng, scn, 5))
+    with pytest.raises(ValueError, match="absolute x positions"):
+        Cond(model).refresh_params()

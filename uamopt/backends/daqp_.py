@@ -19,6 +19,13 @@ bound) from the previous step. A step then goes:
    ``W`` is tried on the others first (one product), so a cold start costs a few DAQP
    calls per pattern, not one per aircraft.
 
+On the QP policy's model (:class:`~uamopt.formulations.cpf_condensed.CpfInputQp`) stage 1
+never forms ``f, lo, up``: for one (pattern, ``W``) the KKT point, its multipliers and
+every row's distance to its bounds are affine in the aircraft's step parameters, so the
+bucket's certificate is one product with a matrix cached per (pattern, ``W``)
+(:func:`_param_map`); each aircraft's (pattern, ``W``) is kept as an integer id between
+steps, so the buckets are one sort. Only the aircraft that fail get ``f, lo, up``.
+
 The slacks have no curvature, so ``H`` is only positive semidefinite: DAQP's automatic
 proximal regularisation handles it, and the KKT matrices are regular at every optimum
 whose active rows are independent. The result is expanded back to the full-space ``x``
@@ -64,6 +71,11 @@ _SEVERITY = [Status.ERROR, Status.NUMERICAL_ERROR, Status.INFEASIBLE, Status.UNB
 class _State:
     cond: Any  # CondensedCpf
     ws: np.ndarray  # [M, mb] int8 working set over the block rows: +1 upper, -1 lower
+    # parametric path (CpfInputQp): each aircraft's (pattern code, working set) as one id
+    key: np.ndarray | None = None  # [M] int64 id, -1: to be looked up
+    key_code: np.ndarray | None = None  # [M] pattern code the id was made for
+    ids: dict[tuple[int, bytes], int] | None = None
+    sets: list[tuple[int, np.ndarray]] | None = None  # id -> (code, W over pattern rows)
 
 
 @dataclass
@@ -126,6 +138,99 @@ def _certify(pat: Any, kk: tuple[np.ndarray, np.ndarray, np.ndarray], f: np.ndar
     return u, ok
 
 
+@dataclass
+class _ParamMap:
+    """One (pattern, working set): the KKT point and its certificate as affine maps of
+    the pattern's parameters ``th`` (:class:`~uamopt.formulations.cpf_condensed.ParamMaps`).
+
+    ``th @ M = [u | lam * sign | s | cu]``: the inputs, the signed multipliers of the
+    active rows (>= 0 at a certified point), the distance ``s`` of inactive rows to each
+    finite bound (>= 0) and those rows' values (they scale the tolerance). Inactive rows
+    with constant bounds on at most two inputs (the acceleration polygon, ``s >= 0``) are
+    checked on ``u`` directly: ``c1 u[i1] + c2 u[i2]`` against the bounds widened by the
+    tolerance (``d_lo``, ``d_up``); they cost no product.
+    """
+
+    M: np.ndarray
+    nu: int
+    na: int
+    ns: int
+    s_of: np.ndarray  # column in cu of each s column
+    i1: np.ndarray
+    c1: np.ndarray
+    i2: np.ndarray
+    c2: np.ndarray
+    d_lo: np.ndarray
+    d_up: np.ndarray
+
+
+def _param_map(pm: Any, kk: tuple[np.ndarray, np.ndarray, np.ndarray],
+               tol: float) -> _ParamMap:
+    Kinv, act, sgn = kk
+    pat = pm.pattern
+    nu, nc = pat.nu, pat.nc
+    F = pm.M[:, :nu]
+    LO = np.zeros((pm.cols.size, nc))
+    LO[0] = pm.lo0
+    LO[:, pm.var_lo] = pm.M[:, nu:nu + pm.var_lo.size]
+    UP = np.zeros((pm.cols.size, nc))
+    UP[0] = pm.up0
+    UP[:, pm.var_up] = pm.M[:, nu + pm.var_lo.size:]
+    BW = np.where(sgn > 0, UP[:, act], LO[:, act])
+    S = np.hstack([-F, BW]) @ Kinv  # Kinv is symmetric
+    inact = np.setdiff1d(np.arange(nc), act)
+    const = ~np.isin(inact, pm.var_lo) & ~np.isin(inact, pm.var_up)
+    nnz = np.count_nonzero(pat.C[inact], axis=1)
+    direct = inact[const & (nnz <= 2)]
+    mapped = inact[~(const & (nnz <= 2))]
+    # direct rows: c1 u[i1] + c2 u[i2] (c2 = 0 for one input)
+    Cd = pat.C[direct]
+    order = np.argsort(Cd == 0, axis=1, kind="stable")[:, :2]  # the nonzero columns first
+    i1, i2 = order[:, 0], order[:, 1]
+    c1 = Cd[np.arange(direct.size), i1]
+    c2 = Cd[np.arange(direct.size), i2]
+    lo0, up0 = pm.lo0[direct], pm.up0[direct]
+    d_lo = lo0 - tol * (1.0 + np.abs(np.nan_to_num(lo0, neginf=0.0)))
+    d_up = up0 + tol * (1.0 + np.abs(np.nan_to_num(up0, posinf=0.0)))
+    # mapped rows: distance to each finite bound, and the row value
+    CU = S[:, :nu] @ pat.C[mapped].T
+    fin_up = np.flatnonzero(np.isfinite(pm.up0[mapped]))
+    fin_lo = np.flatnonzero(np.isfinite(pm.lo0[mapped]))
+    s_up = UP[:, mapped[fin_up]] - CU[:, fin_up]
+    s_lo = CU[:, fin_lo] - LO[:, mapped[fin_lo]]
+    M = np.hstack([S[:, :nu], S[:, nu:] * sgn, s_up, s_lo, CU])
+    return _ParamMap(M=np.ascontiguousarray(M), nu=nu, na=act.size,
+                     ns=fin_up.size + fin_lo.size, s_of=np.concatenate([fin_up, fin_lo]),
+                     i1=i1, c1=c1, i2=i2, c2=c2, d_lo=d_lo, d_up=d_up)
+
+
+def _certify_params(pm: Any, wm: _ParamMap, th: np.ndarray, s: dict[str, Any]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_certify` from the parameters ``th`` ``[B, |cols|]``, as one product: rows
+    within ``primal_tol`` (relative to the row value, or for constant bounds to the
+    bound: the same at the bound up to ``primal_tol^2``), multipliers
+    ``>= -dual_tol * max(1, |f|)``."""
+    out = th @ wm.M
+    nu, na, ns = wm.nu, wm.na, wm.ns
+    u = out[:, :nu]
+    j = nu + na
+    cu = out[:, j + ns:]
+    ok = np.all(out[:, j:j + ns] >= -s["primal_tol"] * (1.0 + np.abs(cu[:, wm.s_of])),
+                axis=1)
+    if wm.i1.size:
+        cd = u[:, wm.i1] * wm.c1 + u[:, wm.i2] * wm.c2
+        ok &= np.all(cd <= wm.d_up, axis=1) & np.all(cd >= wm.d_lo, axis=1)
+    if na:
+        lam = out[:, nu:j].min(axis=1)
+        strict = lam >= -s["dual_tol"]  # max(1, |f|) >= 1: enough for most
+        maybe = ok & ~strict
+        if np.any(maybe):  # the exact scale where it matters
+            f = th[maybe] @ pm.M[:, :nu]
+            strict[maybe] = lam[maybe] >= -s["dual_tol"] * np.maximum(1.0, np.abs(f).max(axis=1))
+        ok &= strict
+    return u, ok
+
+
 def _hash(w: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return w.astype(float) @ weights[: w.shape[1]]
 
@@ -167,29 +272,109 @@ class _Solver:
             U[idx[ok]] = u[ok]
             done[idx[ok]] = True
         self.c.kkt += int(done.sum())
-        # 2. DAQP for the rest; while many are left, each new working set is tried on
-        # the others first (one product), until it misses several times in a row
+        self.rest(pat, g.f, g.lo, g.up, W, U, done)
+        ws = np.zeros((mg, self.st.ws.shape[1]), dtype=np.int8)
+        ws[:, pat.ineq] = W
+        self.st.ws[g.members] = ws
+        return U
+
+    def rest(self, pat: Any, f: np.ndarray, lo: np.ndarray, up: np.ndarray, W: np.ndarray,
+             U: np.ndarray, done: np.ndarray) -> None:
+        """2. DAQP for the aircraft not ``done`` (rows of ``f, lo, up, W, U``; ``U`` and
+        ``W`` are written); while many are left, each new working set is tried on the
+        others first (one product), until it misses several times in a row."""
         todo = np.flatnonzero(~done)
         misses = 0
         while todo.size:
             i = todo[0]
-            U[i], W[i] = self.daqp(pat, g.f[i], g.lo[i], g.up[i], W[i])
+            U[i], W[i] = self.daqp(pat, f[i], lo[i], up[i], W[i])
             done[i] = True
             rest = todo[1:]
             if rest.size >= self.s["seed_min"] and misses < 3:
                 kk = self.kkt(pat, W[i])
                 if kk is not None:
-                    u, ok = _certify(pat, kk, g.f[rest], g.lo[rest], g.up[rest], s)
+                    u, ok = _certify(pat, kk, f[rest], lo[rest], up[rest], self.s)
                     hit = rest[ok]
                     U[hit], W[hit] = u[ok], W[i]
                     done[hit] = True
                     self.c.seeded += int(ok.sum())
                     misses = 0 if ok.any() else misses + 1
             todo = np.flatnonzero(~done)
-        ws = np.zeros((mg, self.st.ws.shape[1]), dtype=np.int8)
-        ws[:, pat.ineq] = W
-        self.st.ws[g.members] = ws
+
+    # ------------------------------------------------- parametric path (CpfInputQp)
+    def _key(self, code: int, w: np.ndarray) -> int:
+        st = self.st
+        assert st.ids is not None and st.sets is not None
+        k = (code, w.tobytes())
+        i = st.ids.get(k)
+        if i is None:
+            i = st.ids[k] = len(st.sets)
+            st.sets.append((code, w.copy()))
+        return i
+
+    def solve_params(self, cond: Any) -> np.ndarray:
+        """Every aircraft's inputs ``[M, nu]`` from the step parameters: buckets of equal
+        (pattern, working set) certified by one product each from the parameters
+        (:func:`_param_map`), DAQP for the rest as in :meth:`group`."""
+        st, s = self.st, self.s
+        m = st.ws.shape[0]
+        if st.key is None or not s["warm_start"]:
+            st.key = np.full(m, -1, dtype=np.int64)
+            st.key_code = np.full(m, -1, dtype=np.int64)
+            st.ids, st.sets = {}, []
+        assert st.key_code is not None and st.sets is not None
+        th = cond.relative_params()
+        codes = cond.pattern_codes()
+        for i in np.flatnonzero((st.key_code != codes) | (st.key < 0)):
+            pm = cond.param_maps(int(codes[i]))
+            w = st.ws[i, pm.pattern.ineq] if s["warm_start"] else \
+                np.zeros(pm.pattern.nc, dtype=np.int8)
+            st.key[i] = self._key(int(codes[i]), w)
+        st.key_code = codes.copy()
+        U = np.zeros((m, cond.inputs.size))
+        done = np.zeros(m, dtype=bool)
+        order = np.argsort(st.key, kind="stable")
+        cuts = np.flatnonzero(np.diff(st.key[order])) + 1
+        for idx in np.split(order, cuts):
+            code, w = st.sets[int(st.key[idx[0]])]
+            pm = cond.param_maps(code)
+            wm = self.param_map(pm, w)
+            if wm is None:
+                continue
+            u, ok = _certify_params(pm, wm, th[np.ix_(idx, pm.cols)], s)
+            U[idx[ok]] = u[ok]
+            done[idx[ok]] = True
+        self.c.kkt += int(done.sum())
+        left = np.flatnonzero(~done)
+        for code in np.unique(codes[left]):
+            mem = left[codes[left] == code]
+            pm = cond.param_maps(int(code))
+            pat, nu, nl = pm.pattern, pm.pattern.nu, pm.var_lo.size
+            out = th[np.ix_(mem, pm.cols)] @ pm.M
+            lo = np.empty((mem.size, pat.nc))
+            lo[:] = pm.lo0
+            lo[:, pm.var_lo] = out[:, nu:nu + nl]
+            up = np.empty_like(lo)
+            up[:] = pm.up0
+            up[:, pm.var_up] = out[:, nu + nl:]
+            W = np.stack([st.sets[int(k)][1] for k in st.key[mem]])
+            Ug = np.zeros((mem.size, nu))
+            self.rest(pat, out[:, :nu], lo, up, W, Ug, np.zeros(mem.size, dtype=bool))
+            U[mem] = Ug
+            ws = np.zeros((mem.size, st.ws.shape[1]), dtype=np.int8)
+            ws[:, pat.ineq] = W
+            st.ws[mem] = ws
+            st.key[mem] = [self._key(int(code), W[j]) for j in range(mem.size)]
         return U
+
+    def param_map(self, pm: Any, w: np.ndarray) -> Any:
+        key = w.tobytes() + np.float64(self.s["primal_tol"]).tobytes()
+        if key not in pm.wmaps:
+            if len(pm.wmaps) >= self.s["max_kkt_cache"]:
+                pm.wmaps.clear()
+            kk = self.kkt(pm.pattern, w)
+            pm.wmaps[key] = None if kk is None else _param_map(pm, kk, self.s["primal_tol"])
+        return pm.wmaps[key]
 
     def _kkt_holds(self, pat: Any, x: np.ndarray, lam: np.ndarray, f: np.ndarray,
                    lo: np.ndarray, up: np.ndarray) -> bool:
@@ -236,40 +421,56 @@ class _Solver:
         return x, w_new
 
 
-def _state(model: Any) -> _State:
+def _state(model: Any, inputs_model: bool) -> _State:
     from uamopt.formulations.cpf_condensed import CondensedCpf
 
     cache = model.solver_cache
     st = cache.get("daqp")
     if st is None:
-        cond = CondensedCpf(model)
+        cond = model.cond if inputs_model else CondensedCpf(model)
         st = cache["daqp"] = _State(cond=cond, ws=np.zeros((model.m, cond.mb), dtype=np.int8))
     return st
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
-    """Solve the batched CPF QP aircraft by aircraft on its condensed form."""
-    if not (hasattr(model, "block_matrices") and hasattr(model, "solver_cache")):
+    """Solve the batched CPF QP aircraft by aircraft on its condensed form.
+
+    A full-space :class:`~uamopt.formulations.cpf_qp.CpfQp` is condensed from its
+    ``q, l, u`` and the answer expanded back to its ``x``; a
+    :class:`~uamopt.formulations.cpf_condensed.CpfInputQp` (the QP policy's model) is
+    condensed from its step parameters and answered in its own ``x`` (the inputs).
+    """
+    from uamopt.formulations.cpf_condensed import CpfInputQp
+
+    inputs_model = isinstance(model, CpfInputQp)
+    if not inputs_model and not (hasattr(model, "block_matrices")
+                                 and hasattr(model, "solver_cache")):
         raise InputError(f"the daqp backend solves cpf_qp models (family {model.family!r})",
                          field="--solver")
     s = _settings(settings)
-    model.qp()  # raises if the model has no step data yet
+    if not inputs_model:
+        model.qp()  # raises if the model has no step data yet
     t0 = time.perf_counter()
     with blas_threads(int(s["blas_threads"])):
-        st = _state(model)
-        groups = st.cond.refresh()
+        st = _state(model, inputs_model)
         sol = _Solver(st, s)
-        inputs = {gi: sol.group(g) for gi, g in enumerate(groups)}
-        x = st.cond.expand(inputs)
+        if inputs_model:
+            x = sol.solve_params(st.cond).reshape(-1)
+            n_patterns = len(set(st.cond.pattern_codes().tolist()))
+        else:
+            groups = st.cond.refresh()
+            inputs = {gi: sol.group(g) for gi, g in enumerate(groups)}
+            x = st.cond.expand(inputs)
+            n_patterns = len(groups)
     status = min(sol.status + [Status.OPTIMAL], key=_SEVERITY.index)
     c = sol.c
     result = Result(
         x=x, fun=float("nan"), status=status, nit=c.daqp_iter,
         solve_time_s=time.perf_counter() - t0, backend="daqp", settings=s,
         message=(f"daqp: {c.kkt} warm, {c.seeded} seeded, {c.daqp} DAQP solves, "
-                 f"{c.unverified} not certified; {len(groups)} patterns"),
+                 f"{c.unverified} not certified; {n_patterns} patterns"),
         extras=dict(n_warm=c.kkt, n_seeded=c.seeded, n_daqp=c.daqp, n_unverified=c.unverified,
-                    n_kkt_built=c.kkt_built, n_patterns=len(groups)),
+                    n_kkt_built=c.kkt_built, n_patterns=n_patterns),
     )
     with blas_threads(int(s["blas_threads"])):
         return finalize(model, result)

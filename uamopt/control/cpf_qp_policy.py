@@ -1,13 +1,15 @@
 """The formal small-time-scale policy: the batched receding-horizon CPF QP
-(:mod:`uamopt.formulations.cpf_qp`) solved by OSQP per aircraft block (the
-``osqp-blocks`` backend), first step applied.
+(:mod:`uamopt.formulations.cpf_qp`), first step applied, solved per aircraft by the
+``daqp`` backend (default) or another ``cpf_qp`` backend (``osqp-blocks``: one OSQP per
+aircraft block).
 
-One :class:`~uamopt.formulations.cpf_qp.CpfQp` block-diagonal model is built for *all*
-N aircraft once (fixed sparsity, one OSQP per aircraft set up and factorised once, so
-each aircraft pays only for its own iterations and a step is linear in N); at each step only
-``q, l, u`` change. Aircraft that are not flying in a layer (switching, or gone) keep
-their block with their own (harmless, decoupled) data and their rows are discarded, so
-the QP size never changes. Neighbours (ahead / behind) and the consensus mean come from
+With ``daqp`` the model is :class:`~uamopt.formulations.cpf_condensed.CpfInputQp`: per
+step only the aircraft's step parameters are written, and the condensed QP follows per
+presence pattern through cached affine maps. With the others it is the full-space
+:class:`~uamopt.formulations.cpf_qp.CpfQp` (fixed sparsity, built once for *all* N
+aircraft; at each step only ``q, l, u`` change). Aircraft that are not flying in a
+layer (switching, or gone) keep their block with their own (harmless, decoupled) data
+and their rows are discarded, so the QP size never changes. Neighbours (ahead / behind) and the consensus mean come from
 the same per-layer sort as the gradient policy, excluding switching aircraft. If the QP
 is not solved to a usable point the step falls back to the gradient policy for that step
 and the failure is counted (``n_fallbacks``).
@@ -41,12 +43,16 @@ class CpfQpPolicy:
     def __init__(self, scenario, n_aircraft: int, backend: str = "daqp",
                  settings: dict[str, Any] | None = None) -> None:
         from uamopt import backends
+        from uamopt.formulations.cpf_condensed import CpfInputQp
         from uamopt.formulations.cpf_qp import CpfQp
 
         self.sc = scenario
         ref = scenario.planning.goal == "reference"
-        self.model = CpfQp(scenario, int(n_aircraft),
-                           goal_weight=scenario.planning.qp_w_track if ref else None)
+        # daqp solves the condensed QP; on the QP over the inputs it never writes the
+        # full-space q, l, u (docs/cpf-qp.md). The other backends need the full space.
+        cls = CpfInputQp if backend == "daqp" else CpfQp
+        self.model = cls(scenario, int(n_aircraft),
+                         goal_weight=scenario.planning.qp_w_track if ref else None)
         self.backend = backends.get(backend, "cpf_qp")
         self.settings = dict(self.backend.defaults)
         # ADMM (osqp, osqp-blocks): a policy step needs a good point, not 1e-6

@@ -24,6 +24,13 @@ Which rows are equalities, inequalities or free depends on the aircraft (leader 
 follower / consensus / goal present or not): aircraft with the same row types form a
 *pattern group* and share one dense ``H`` and ``C``; only ``f, lo, up`` differ, computed
 for the whole group by two matrix products (:meth:`CondensedCpf.refresh`).
+
+The QP policy does not write the full-space ``q, l, u`` at all. For fixed presence
+flags they are affine in a few dozen step parameters per aircraft (``CpfQp.theta``),
+so each pattern's ``f, lo, up`` are affine maps of those parameters
+(:meth:`CondensedCpf.param_maps`), found by probing the model's own ``assemble`` at
+unit vectors, not restated. :class:`CpfInputQp` is that QP as a model of its own, over
+the inputs only, judged by the full model's field-by-field evaluation.
 """
 
 from __future__ import annotations
@@ -34,7 +41,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CondensedCpf", "Pattern", "Group"]
+from uamopt.formulations.cpf_qp import FLAGS, INPUTS, X_PARAMS, CpfBatch, CpfQp
+from uamopt.physics.kinematics import double_integrator_step
+
+__all__ = ["CondensedCpf", "CpfInputQp", "Pattern", "Group", "ParamMaps"]
 
 FloatArray = NDArray[np.float64]
 FREE, INEQ, EQ = 0, 1, 2
@@ -96,8 +106,28 @@ class Group:
     f: FloatArray  # [Mg, nu]
     lo: FloatArray  # [Mg, nc]
     up: FloatArray  # [Mg, nc]
-    bE: FloatArray  # [Mg, ne] equality right-hand sides (to expand u back to z)
-    qR: FloatArray  # [Mg, |R|] linear cost of the decoupled variables
+    bE: FloatArray | None = None  # [Mg, ne] equality right-hand sides (to expand u back to z)
+    qR: FloatArray | None = None  # [Mg, |R|] linear cost of the decoupled variables
+
+
+@dataclass
+class ParamMaps:
+    """One pattern's condensed data as affine maps of the step parameters.
+
+    ``th = [1, theta_rel[cols]]`` (``theta_rel``: the model's ``theta`` with positions
+    along x taken relative to the aircraft's own, :meth:`CondensedCpf.relative_params`);
+    then ``[f | lo[var_lo] | up[var_up]] = th @ M`` and the other bounds are the
+    constants ``lo0``, ``up0`` (infinite where the row is one-sided).
+    """
+
+    pattern: Pattern
+    cols: NDArray[np.int64]  # columns of [1, theta] used (0 = the constant)
+    M: FloatArray  # [|cols|, nu + |var_lo| + |var_up|]
+    var_lo: NDArray[np.int64]
+    var_up: NDArray[np.int64]
+    lo0: FloatArray  # [nc]
+    up0: FloatArray  # [nc]
+    wmaps: dict[bytes, Any] = field(default_factory=dict)  # per working set (solvers)
 
 
 class CondensedCpf:
@@ -126,6 +156,14 @@ class CondensedCpf:
         self._w = np.random.default_rng(12345).uniform(1.0, 2.0, self.mb)
         self._is_input = np.zeros(self.nb, dtype=bool)
         self._is_input[self.inputs] = True
+        self._pmaps: dict[int, ParamMaps] = {}
+        # columns of [1, theta] that are positions along x (shifted by the own x0)
+        cols = []
+        for k in X_PARAMS:
+            j = model.params[k]
+            cols += list(range(j.start, j.stop)) if isinstance(j, slice) else [j]
+        self._x_cols = 1 + np.asarray(cols, dtype=np.int64)
+        self._x0_col = 1 + int(model.params["x0"])
 
     # ------------------------------------------------------------------ patterns
     def pattern(self, types: NDArray[np.int8]) -> Pattern:
@@ -214,6 +252,104 @@ class CondensedCpf:
         return Group(pattern=pat, members=mem, f=f, lo=log[:, pat.ineq] - shift,
                      up=upg[:, pat.ineq] - shift, bE=bE, qR=qg[:, pat.r_idx])
 
+    # ------------------------------------------------------ parametric refresh
+    def relative_params(self) -> FloatArray:
+        """``[1, theta]`` ``[M, p + 1]`` of the model's step, positions along x relative
+        to each aircraft's own (``x0`` becomes 0): the condensed QP depends on them only
+        through differences (checked per pattern), and relative values keep the affine
+        maps free of the cancellation of absolute positions (1e6 m at 10,000 aircraft)."""
+        md = self.model
+        th = np.empty((self.m, md.theta.shape[1] + 1))
+        th[:, 0] = 1.0
+        th[:, 1:] = md.theta
+        th[:, self._x_cols] -= md.theta[:, self._x0_col - 1, None]
+        return th
+
+    def pattern_codes(self) -> NDArray[np.int64]:
+        """One integer per aircraft from its presence flags (bit j: ``FLAGS[j]``)."""
+        return self.model.flags.astype(np.int64) @ (1 << np.arange(len(FLAGS)))
+
+    def refresh_params(self) -> list[Group]:
+        """:meth:`refresh` from the step parameters (``model.set_step``), through each
+        pattern's affine maps (:meth:`param_maps`): no full-space ``q, l, u``."""
+        th = self.relative_params()
+        code = self.pattern_codes()
+        order = np.argsort(code, kind="stable")
+        cuts = np.flatnonzero(np.diff(code[order])) + 1
+        groups = []
+        for mem in np.split(order, cuts):
+            pm = self.param_maps(int(code[mem[0]]))
+            nu, nl = pm.pattern.nu, pm.var_lo.size
+            out = th[np.ix_(mem, pm.cols)] @ pm.M
+            lo = np.empty((mem.size, pm.lo0.size))
+            lo[:] = pm.lo0
+            lo[:, pm.var_lo] = out[:, nu:nu + nl]
+            up = np.empty_like(lo)
+            up[:] = pm.up0
+            up[:, pm.var_up] = out[:, nu + nl:]
+            groups.append(Group(pattern=pm.pattern, members=mem, f=out[:, :nu], lo=lo, up=up))
+        self.groups = groups
+        return groups
+
+    def param_maps(self, code: int) -> ParamMaps:
+        """The (cached) affine maps of the pattern with presence flags ``code``."""
+        pm = self._pmaps.get(code)
+        if pm is None:
+            pm = self._pmaps[code] = self._param_maps(code)
+        return pm
+
+    def _param_maps(self, code: int) -> ParamMaps:
+        """Probe the model's own ``assemble`` at ``theta = 0`` and at every unit vector
+        (exact: it is affine for fixed flags), check that on a random point, then
+        condense the maps like :meth:`refresh` condenses one step's ``q, l, u``."""
+        md = self.model
+        p = md.theta.shape[1]
+        flags = np.array([(code >> j) & 1 for j in range(len(FLAGS))], dtype=bool)
+        check = np.random.default_rng(code).uniform(-50.0, 50.0, (1, p))
+        th = np.vstack([np.zeros((1, p)), np.eye(p), check])
+        q, lo, up, _, _ = md.assemble(th, np.broadcast_to(flags, (p + 2, flags.size)))
+
+        def affine(v: FloatArray) -> FloatArray:
+            """``[1, theta] @ result = v`` (constant row first; 0 where infinite)."""
+            c0 = v[0]
+            inf = ~np.isfinite(c0)
+            if np.any(~np.isfinite(v) != inf) or np.any(v[:, inf] != c0[inf]):
+                raise ValueError("condensation: which bounds are infinite depends on more "
+                                 "than the presence flags")
+            c0f = np.where(inf, 0.0, c0)
+            lin = np.where(inf, 0.0, v[1:p + 1] - c0f)
+            pred = c0f + check[0] @ lin
+            err = np.abs(np.where(inf, 0.0, v[-1]) - pred)
+            if np.any(err > 1e-9 * (1.0 + np.abs(pred))):
+                raise ValueError("condensation: q, l, u are not affine in the step "
+                                 "parameters for fixed presence flags")
+            return np.vstack([c0, lin])
+
+        Q, L, U = affine(q), affine(lo), affine(up)
+        types = row_types(L[0], U[0])
+        if np.any(row_types(lo[-1], up[-1]) != types):
+            raise ValueError("condensation: row types depend on more than the presence flags")
+        pat = self.pattern(types)
+        BE = L[:, pat.eq]
+        F = Q @ pat.T + BE @ pat.Fb.T
+        shift = BE @ pat.Gb.T
+        LO = L[:, pat.ineq] - shift
+        UP = U[:, pat.ineq] - shift
+        lin = np.hstack([F[1:], np.where(np.isfinite(LO[0]), LO[1:], 0.0),
+                         np.where(np.isfinite(UP[0]), UP[1:], 0.0)])
+        shift_x = np.zeros(p)
+        shift_x[self._x_cols - 1] = 1.0
+        if np.abs(shift_x @ lin).max(initial=0.0) > 1e-9 * max(1.0, np.abs(lin).max()):
+            raise ValueError("condensation: the QP depends on absolute x positions")
+        var_lo = np.flatnonzero(np.isfinite(LO[0]) & np.any(LO[1:] != 0.0, axis=0))
+        var_up = np.flatnonzero(np.isfinite(UP[0]) & np.any(UP[1:] != 0.0, axis=0))
+        full = np.hstack([F, LO[:, var_lo], UP[:, var_up]])
+        used = np.any(full[1:] != 0.0, axis=1)
+        used[self._x0_col - 1] = False  # x0 is 0 in relative_params
+        cols = np.concatenate([[0], 1 + np.flatnonzero(used)])
+        return ParamMaps(pattern=pat, cols=cols, M=np.ascontiguousarray(full[cols]),
+                         var_lo=var_lo, var_up=var_up, lo0=LO[0].copy(), up0=UP[0].copy())
+
     # -------------------------------------------------------------------- expand
     def expand(self, inputs: dict[int, FloatArray]) -> FloatArray:
         """Full-space ``x`` of the model from each group's inputs ``{group index: [Mg, nu]}``."""
@@ -221,7 +357,72 @@ class CondensedCpf:
         for gi, g in enumerate(self.groups):
             u = inputs[gi]
             pat = g.pattern
+            if g.bE is None or g.qR is None:
+                raise ValueError("expand: groups from refresh() (the full-space data) only")
             zg = u @ pat.T.T + g.bE @ pat.Zb.T
             zg[:, pat.r_idx] = -g.qR * pat.r_inv
             z[g.members] = zg
         return z.reshape(-1)
+
+
+class CpfInputQp:
+    """The CPF QP over each aircraft's inputs only (the QP policy's model for ``daqp``).
+
+    The same QP as :class:`~uamopt.formulations.cpf_qp.CpfQp`, whose step parameters it
+    uses (``CpfQp.set_step``; no full-space ``q, l, u`` are written), condensed per
+    presence pattern through affine maps (:meth:`CondensedCpf.refresh_params`). Its
+    variable ``x`` is ``[M, 4 N]``: ``a_x, a_y, s_f, s_r`` at every step (the block
+    order of :data:`~uamopt.formulations.cpf_qp.INPUTS`), in physical units.
+    :meth:`evaluate` flies the inputs through the exact ZOH dynamics
+    (:func:`~uamopt.physics.kinematics.double_integrator_step`) and judges the states
+    with the full model's own ``evaluate_physical``.
+    """
+
+    family = "cpf_qp"
+
+    def __init__(self, scenario: Any, m: int, *, horizon_steps: int | None = None,
+                 goal_weight: float | None = None, name: str = "cpf_qp_inputs"):
+        self.full = CpfQp(scenario, m, horizon_steps=horizon_steps, goal_weight=goal_weight,
+                          name=name)
+        self.name, self.m, self.n, self.par = name, self.full.m, self.full.n, self.full.par
+        self.cond = CondensedCpf(self.full)
+        self.nx = self.m * len(INPUTS) * self.n
+        self.lower = np.full(self.nx, -np.inf)
+        self.upper = np.full(self.nx, np.inf)
+        self.x0 = np.zeros(self.nx)
+        self.solver_cache: dict[str, Any] = {}
+
+    def update(self, batch: CpfBatch) -> None:
+        """The step's parameters (vectorised; the condensed data follow per pattern)."""
+        self.full.set_step(batch)
+
+    def unpack(self, x: Any) -> dict[str, FloatArray]:
+        """Named physical ``[M, N]`` arrays: the inputs and the states they produce."""
+        b = self.full.batch
+        if b is None:
+            raise RuntimeError("CpfInputQp.update(batch) must be called first")
+        u = np.asarray(x, dtype=float).reshape(self.m, len(INPUTS), self.n)
+        pos, vel = b.pos, b.vel
+        st = np.empty((4, self.m, self.n))
+        for k in range(self.n):
+            pos, vel = double_integrator_step(pos, vel, u[:, :2, k], self.par.dt)
+            st[0, :, k], st[1, :, k] = pos[:, 0], pos[:, 1]
+            st[2, :, k], st[3, :, k] = vel[:, 0], vel[:, 1]
+        v = dict(zip(("x", "h", "vx", "vy"), st, strict=True))
+        v.update(zip(("ax", "ay", "sf", "sr"), np.moveaxis(u, 1, 0).copy(), strict=True))
+        return v
+
+    def evaluate(self, x: Any) -> tuple[float, float]:
+        """(objective, maximum violation) from the physical quantities (the full model's
+        field-by-field evaluation, on the states the inputs fly)."""
+        return self.full.evaluate_physical(self.unpack(x))
+
+    def first_accelerations(self, x: Any) -> FloatArray:
+        """Accelerations ``[M, 2]`` of the first step [m/s^2]: what to apply."""
+        u = np.asarray(x, dtype=float).reshape(self.m, len(INPUTS), self.n)
+        return u[:, :2, 0].copy()
+
+    def slacks(self, x: Any) -> FloatArray:
+        """Separation slacks ``[M, N, 2]`` (front, rear) [m]."""
+        u = np.asarray(x, dtype=float).reshape(self.m, len(INPUTS), self.n)
+        return np.moveaxis(u[:, 2:], 1, 2).copy()

@@ -69,6 +69,7 @@ DEFAULT_BACKEND = "osqp"  # what `uamopt solve` uses without --solver
 __all__ = [
     "VARS",
     "INPUTS",
+    "FLAGS",
     "CpfBatch",
     "CpfQp",
     "make_batch",
@@ -83,6 +84,18 @@ NV = len(VARS)
 #: residual row (formulations/cpf_condensed.py eliminates them).
 INPUTS = ("ax", "ay", "sf", "sr")
 _INF = np.inf
+#: Presence flags of the optional terms (columns of ``CpfQp.flags``): with them fixed,
+#: ``q, l, u`` are affine in the step parameters (:meth:`CpfQp.assemble`).
+FLAGS = ("front", "rear", "consensus", "goal")
+#: Step parameters of one aircraft (columns of ``CpfQp.theta``): one value each, then
+#: one per predicted step (``v_t``: stable-field speed target, ``goal_x``: goal x).
+SCALAR_PARAMS = ("x0", "h0", "vx0", "vy0", "h_l", "v_l", "ax_prev", "ay_prev",
+                 "front_x", "front_vx", "d_own", "rear_x", "rear_vx", "d_rear",
+                 "cons_vx", "cons_vy", "goal_h")
+STEP_PARAMS = ("v_t", "goal_x")
+#: The parameters that are positions along x (absolute [m]): in deviation coordinates
+#: the QP sees only their differences, so a common shift leaves q, l, u unchanged.
+X_PARAMS = ("x0", "front_x", "rear_x", "goal_x")
 
 FloatArray = NDArray[np.float64]
 
@@ -261,6 +274,12 @@ class CpfQp:
         # planning.qp_w_track when goals are references in time
         self.par = _params(scenario, horizon_steps, goal_weight)
         self.n = self.par.n
+        self.params: dict[str, Any] = {k: j for j, k in enumerate(SCALAR_PARAMS)}
+        self.param_names = list(SCALAR_PARAMS)
+        for k in STEP_PARAMS:
+            j = len(self.param_names)
+            self.params[k] = slice(j, j + self.n)
+            self.param_names += [f"{k}[{i}]" for i in range(self.n)]
         self._build_block()
         eye = sp.identity(self.m, format="csc")
         self._P = sp.kron(eye, self._Pb, format="csc")
@@ -274,6 +293,9 @@ class CpfQp:
         self.u = np.zeros(self.nc)
         self.constant = 0.0
         self.batch: CpfBatch | None = None
+        self.theta = np.zeros((self.m, len(self.param_names)))
+        self.flags = np.zeros((self.m, len(FLAGS)), dtype=bool)
+        self._assembled = False
         self.lower = np.full(self.nx, -np.inf)  # bounds live in A; kept for the Model API
         self.upper = np.full(self.nx, np.inf)
         self.x0 = np.zeros(self.nx)
@@ -381,33 +403,108 @@ class CpfQp:
 
     # -------------------------------------------------------------------- update
     def update(self, batch: CpfBatch) -> None:
-        """Set ``q``, ``l``, ``u`` for a new step (vectorised over aircraft and steps)."""
+        """Set ``q``, ``l``, ``u`` for a new step (vectorised over aircraft and steps):
+        :meth:`set_step` (the step parameters), then :meth:`assemble`."""
+        self.set_step(batch)
+        q, lo, up, zr, constant = self.assemble(self.theta, self.flags)
+        self.q = q.reshape(-1)
+        self.l = lo.reshape(-1)
+        self.u = up.reshape(-1)
+        self.z_ref = zr.reshape(-1)
+        self.constant = constant
+        # Feasible start: zero acceleration (coast), zero slack where separated.
+        self.x0 = self._coast(batch) - self.z_ref
+        self._assembled = True
+
+    def set_step(self, batch: CpfBatch) -> None:
+        """The step's parameters without the full-space vectors: ``theta`` ``[M, p]``
+        (columns :attr:`params`), the presence ``flags`` ``[M, 4]`` (:data:`FLAGS`) and
+        what :meth:`evaluate_physical` needs. :meth:`update` adds ``q, l, u``; the
+        condensed model (formulations/cpf_condensed.py) needs only this."""
         if batch.m != self.m:
             raise ValueError(f"batch has {batch.m} aircraft, model was built for {self.m}")
-        par, n, dt, m, r = self.par, self.n, self.par.dt, self.m, self._rows
+        par, n, dt, m, c = self.par, self.n, self.par.dt, self.m, self.params
         if np.any(batch.layer < 0) or np.any(batch.layer >= par.heights.size):
             raise ValueError("layer: index outside the scenario's layers")
         h_l = par.heights[batch.layer]
         v_l = par.speeds[batch.layer]
-        x0, h0 = batch.pos[:, 0], batch.pos[:, 1]
-        vx0, vy0 = batch.vel[:, 0], batch.vel[:, 1]
+        vx0 = batch.vel[:, 0]
         kt = dt * np.arange(1, n + 1)  # prediction times [s]
-
-        q = np.zeros((m, n, NV))
         v_t = np.broadcast_to(v_l[:, None], (m, n))
         if batch.speed_ref is not None:
             sref = np.asarray(batch.speed_ref, dtype=float)
             v_t = np.where(np.isfinite(sref), sref, v_t)
+        a_prev = np.zeros((m, 2)) if batch.accel_prev is None else \
+            np.nan_to_num(np.asarray(batch.accel_prev, dtype=float))
+        has_f = np.isfinite(batch.front_x)
+        has_r = np.isfinite(batch.rear_x)
+        has_c = np.isfinite(batch.consensus_v[:, 0])
+        has_g = np.isfinite(batch.goal[:, 0])
+        g_x = np.broadcast_to(np.nan_to_num(batch.goal[:, :1]), (m, n))
+        if batch.goal_x_ref is not None:
+            g_x = np.nan_to_num(np.asarray(batch.goal_x_ref, dtype=float))
+        th = np.empty((m, len(self.param_names)))
+        th[:, c["x0"]], th[:, c["h0"]] = batch.pos[:, 0], batch.pos[:, 1]
+        th[:, c["vx0"]], th[:, c["vy0"]] = vx0, batch.vel[:, 1]
+        th[:, c["h_l"]], th[:, c["v_l"]] = h_l, v_l
+        th[:, c["ax_prev"]], th[:, c["ay_prev"]] = a_prev[:, 0], a_prev[:, 1]
+        th[:, c["front_x"]] = np.where(has_f, batch.front_x, 0.0)
+        th[:, c["front_vx"]] = np.nan_to_num(batch.front_vx)
+        th[:, c["d_own"]] = horizontal_safe_distance(np.maximum(vx0, 0.0), **par.safety)
+        th[:, c["rear_x"]] = np.where(has_r, batch.rear_x, 0.0)
+        th[:, c["rear_vx"]] = np.nan_to_num(batch.rear_vx)
+        th[:, c["d_rear"]] = horizontal_safe_distance(
+            np.maximum(th[:, c["rear_vx"]], 0.0), **par.safety)
+        th[:, c["cons_vx"]] = np.nan_to_num(batch.consensus_v[:, 0])
+        th[:, c["cons_vy"]] = np.nan_to_num(batch.consensus_v[:, 1])
+        th[:, c["goal_h"]] = np.nan_to_num(batch.goal[:, 1])
+        th[:, c["v_t"]] = v_t
+        th[:, c["goal_x"]] = g_x
+        self.theta = th
+        self.flags = np.column_stack([has_f, has_r, has_c, has_g])
+        # x_k <= x_pre(k) - d_safe,i and x_k >= x_fol(k) + d_safe,fol
+        tgt_f = th[:, c["front_x"], None] + th[:, c["front_vx"], None] * kt \
+            - th[:, c["d_own"], None]
+        tgt_r = th[:, c["rear_x"], None] + th[:, c["rear_vx"], None] * kt \
+            + th[:, c["d_rear"], None]
+        steps = np.ones(n, dtype=bool) if par.goal_mode == "horizon" else \
+            (np.arange(n) == n - 1)
+        self.batch = batch
+        self._assembled = False
+        self._cache = dict(
+            h_l=h_l, v_l=v_l, tgt_f=tgt_f, tgt_r=tgt_r,
+            af=np.broadcast_to(has_f[:, None], (m, n)),
+            ar=np.broadcast_to(has_r[:, None], (m, n)),
+            ac=np.broadcast_to(has_c[:, None], (m, n)),
+            ag=has_g[:, None] & steps[None, :], v_t=v_t, g_x=g_x, a_prev=a_prev)
+
+    def assemble(self, theta: FloatArray, flags: NDArray[np.bool_]
+                 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
+        """``(q [m, nvb], l [m, ncb], u [m, ncb], z_ref [m, nvb], constant)`` of ``m``
+        blocks with step parameters ``theta`` ``[m, p]`` and ``flags`` ``[m, 4]``.
+
+        For fixed flags, ``q``, ``l``, ``u`` are affine in ``theta`` (the one nonlinear
+        parameter, ``d_safe`` at the current speed, is a column of its own); the
+        condensed form derives its per-pattern maps from this function.
+        """
+        par, n, dt, r, c = self.par, self.n, self.par.dt, self._rows, self.params
+        m = theta.shape[0]
+        kt = dt * np.arange(1, n + 1)  # prediction times [s]
+        x0, h0, vx0, vy0 = (theta[:, c[k]] for k in ("x0", "h0", "vx0", "vy0"))
+        h_l, v_l = theta[:, c["h_l"]], theta[:, c["v_l"]]
+        v_t = theta[:, c["v_t"]]
+        has_f, has_r, has_c, has_g = (flags[:, j, None] for j in range(len(FLAGS)))
+
+        q = np.zeros((m, n, NV))
         q[:, :, _V["vx"]] = -2.0 * par.w_stab * v_t
         q[:, :, _V["h"]] = (-2.0 * par.w_layer * h_l)[:, None]
         q[:, :, _V["sf"]] = q[:, :, _V["sr"]] = par.rho
-        self.constant = float(par.w_stab * np.sum(v_t**2) + n * np.sum(par.w_layer * h_l**2))
-        a_prev = np.zeros((m, 2)) if batch.accel_prev is None else \
-            np.nan_to_num(np.asarray(batch.accel_prev, dtype=float))
+        constant = float(par.w_stab * np.sum(v_t**2) + n * np.sum(par.w_layer * h_l**2))
         if par.w_daccel > 0:
+            a_prev = theta[:, [c["ax_prev"], c["ay_prev"]]]
             q[:, 0, _V["ax"]] = -2.0 * par.w_daccel * a_prev[:, 0]
             q[:, 0, _V["ay"]] = -2.0 * par.w_daccel * a_prev[:, 1]
-            self.constant += float(par.w_daccel * np.sum(a_prev**2))
+            constant += float(par.w_daccel * np.sum(a_prev**2))
 
         lo = np.broadcast_to(self._lo_t, (m, n, self.nrs)).copy()
         up = np.broadcast_to(self._up_t, (m, n, self.nrs)).copy()
@@ -420,42 +517,27 @@ class CpfQp:
         for j, name in enumerate(("dx", "dh", "dvx", "dvy")):
             lo[:, :, r[name]] = up[:, :, r[name]] = rhs[:, :, j]
 
-        d_own = horizontal_safe_distance(np.maximum(vx0, 0.0), **par.safety)
-        has_f = np.isfinite(batch.front_x)
-        has_r = np.isfinite(batch.rear_x)
-        xf = np.where(has_f, batch.front_x, 0.0)[:, None] + \
-            np.nan_to_num(batch.front_vx)[:, None] * kt
-        xr = np.where(has_r, batch.rear_x, 0.0)[:, None] + \
-            np.nan_to_num(batch.rear_vx)[:, None] * kt
-        d_rear = horizontal_safe_distance(np.maximum(np.nan_to_num(batch.rear_vx), 0.0),
-                                          **par.safety)
-        tgt_f = xf - d_own[:, None]  # x_k <= x_pre(k) - d_safe,i
-        tgt_r = xr + d_rear[:, None]  # x_k >= x_fol(k) + d_safe,fol
+        tgt_f = theta[:, c["front_x"], None] + theta[:, c["front_vx"], None] * kt \
+            - theta[:, c["d_own"], None]  # x_k <= x_pre(k) - d_safe,i
+        tgt_r = theta[:, c["rear_x"], None] + theta[:, c["rear_vx"], None] * kt \
+            + theta[:, c["d_rear"], None]  # x_k >= x_fol(k) + d_safe,fol
 
         def track(row: str, active: np.ndarray, target: np.ndarray) -> None:
             lo[:, :, r[row]] = np.where(active, target, -_INF)
             up[:, :, r[row]] = np.where(active, target, _INF)
 
-        af = np.broadcast_to(has_f[:, None], (m, n))
-        track("ta", af, tgt_f)
-        has_c = np.isfinite(batch.consensus_v[:, 0])[:, None]
-        ac = np.broadcast_to(has_c, (m, n))
-        track("tcx", ac, np.broadcast_to(np.nan_to_num(batch.consensus_v[:, :1]), (m, n)))
-        track("tcy", ac, np.broadcast_to(np.nan_to_num(batch.consensus_v[:, 1:]), (m, n)))
-        has_g = np.isfinite(batch.goal[:, 0])[:, None]
+        track("ta", has_f, tgt_f)
+        track("tcx", has_c, theta[:, c["cons_vx"], None])
+        track("tcy", has_c, theta[:, c["cons_vy"], None])
         steps = np.ones(n, dtype=bool) if par.goal_mode == "horizon" else \
             (np.arange(n) == n - 1)
         ag = has_g & steps[None, :]
-        g_x = np.broadcast_to(np.nan_to_num(batch.goal[:, :1]), (m, n))
-        if batch.goal_x_ref is not None:
-            g_x = np.nan_to_num(np.asarray(batch.goal_x_ref, dtype=float))
-        track("tgx", ag, g_x)
-        track("tgh", ag, np.broadcast_to(np.nan_to_num(batch.goal[:, 1:]), (m, n)))
+        track("tgx", ag, theta[:, c["goal_x"]])
+        track("tgh", ag, theta[:, c["goal_h"], None])
         lo[:, :, r["sf"]] = -_INF
-        up[:, :, r["sf"]] = np.where(af, tgt_f, _INF)
-        ar = np.broadcast_to(has_r[:, None], (m, n))
+        up[:, :, r["sf"]] = np.where(has_f, tgt_f, _INF)
         lo[:, :, r["sr"]] = -_INF
-        up[:, :, r["sr"]] = np.where(ar, -tgt_r, _INF)
+        up[:, :, r["sr"]] = np.where(has_r, -tgt_r, _INF)
 
         # Deviation coordinates x = z - z_ref (z physical): A and P are unchanged by an
         # affine shift, only q, l, u move. Absolute positions (1e3 m) would otherwise
@@ -465,20 +547,12 @@ class CpfQp:
         zr[:, :, _V["x"]] = x0[:, None] + vx0[:, None] * kt
         zr[:, :, _V["h"]] = h_l[:, None]
         zr[:, :, _V["vx"]] = v_l[:, None]
-        z_ref = zr.reshape(-1)
-        q_phys = q.reshape(-1)
-        az = self._A @ z_ref
-        pz = self._P @ z_ref
-        self.constant += float(0.5 * z_ref @ pz + q_phys @ z_ref)
-        self.q = q_phys + pz
-        self.l = lo.reshape(-1) - az
-        self.u = up.reshape(-1) - az
-        self.z_ref = z_ref
-        self.batch = batch
-        self._cache = dict(h_l=h_l, v_l=v_l, tgt_f=tgt_f, tgt_r=tgt_r, af=af, ar=ar,
-                           ac=ac, ag=ag, v_t=v_t, g_x=g_x, a_prev=a_prev)
-        # Feasible start: zero acceleration (coast), zero slack where separated.
-        self.x0 = self._coast(batch) - z_ref
+        zb = zr.reshape(m, -1)
+        qb = q.reshape(m, -1)
+        az = (self._Ab @ zb.T).T
+        pz = (self._Pb @ zb.T).T
+        constant += float(0.5 * np.sum(zb * pz) + np.sum(qb * zb))
+        return qb + pz, lo.reshape(m, -1) - az, up.reshape(m, -1) - az, zb, constant
 
     def _coast(self, batch: CpfBatch) -> FloatArray:
         n, dt = self.n, self.par.dt
@@ -506,7 +580,7 @@ class CpfQp:
         return [k * NV + _V[v] for v in INPUTS for k in range(self.n)]
 
     def _need_update(self) -> None:
-        if self.batch is None:
+        if not self._assembled:
             raise RuntimeError("CpfQp.update(batch) must be called before solving")
 
     def physical(self, x: ArrayLike) -> FloatArray:
@@ -544,57 +618,76 @@ class CpfQp:
         (m, m/s, m/s^2).
         """
         self._need_update()
+        return self.evaluate_physical(self.unpack(x))
+
+    def evaluate_physical(self, v: dict[str, FloatArray]) -> tuple[float, float]:
+        """:meth:`evaluate` on named physical ``[M, N]`` arrays (keys of :data:`VARS`;
+        without the auxiliary ``e*`` keys their rows are not checked: the condensed
+        model has no such variables). Needs :meth:`set_step` only."""
         b, par, c = self.batch, self.par, self._cache
-        assert b is not None
-        v = self.unpack(x)
+        if b is None:
+            raise RuntimeError("CpfQp.set_step(batch) must be called before evaluating")
         dt = par.dt
         X, H, VX, VY, AX, AY = (v[k] for k in ("x", "h", "vx", "vy", "ax", "ay"))
         SF, SR = v["sf"], v["sr"]
+
+        def ss(d: FloatArray, mask: NDArray[np.bool_] | None = None) -> float:
+            """Sum of squares (of the entries where ``mask``): one pass, no reduction
+            temporaries (it runs once per step on every aircraft)."""
+            if mask is not None:
+                if mask.strides[-1] == 0:  # one flag per aircraft: zero the others' rows
+                    d = np.array(d)
+                    d[~mask[:, 0]] = 0.0
+                else:
+                    d = np.where(mask, d, 0.0)
+            d = np.ascontiguousarray(d).ravel()
+            return float(d @ d)
+
         # objective, field by field
-        attr = np.where(c["af"], (X - c["tgt_f"]) ** 2, 0.0)
-        stab = (VX - c["v_t"]) ** 2 + VY**2
-        layer = (H - c["h_l"][:, None]) ** 2
         gx = c["g_x"]
         gh = np.nan_to_num(b.goal[:, 1:])
-        goal = np.where(c["ag"], (X - gx) ** 2 + (H - gh) ** 2, 0.0)
         cvx = np.nan_to_num(b.consensus_v[:, :1])
         cvy = np.nan_to_num(b.consensus_v[:, 1:])
-        cons = np.where(c["ac"], (VX - cvx) ** 2 + (VY - cvy) ** 2, 0.0)
-        fun = (par.w_attr * attr.sum() + par.w_stab * stab.sum() + par.w_layer * layer.sum()
-               + par.w_goal * goal.sum() + par.w_cons * cons.sum()
-               + par.w_accel * (AX**2 + AY**2).sum() + par.rho * (SF.sum() + SR.sum()))
-        ap = c["a_prev"]
-        dax = np.diff(np.hstack([ap[:, :1], AX]), axis=1)
-        day = np.diff(np.hstack([ap[:, 1:], AY]), axis=1)
-        fun += par.w_daccel * float((dax**2 + day**2).sum())
+        fun = (par.w_attr * ss(X - c["tgt_f"], c["af"])
+               + par.w_stab * (ss(VX - c["v_t"]) + ss(VY))
+               + par.w_layer * ss(H - c["h_l"][:, None])
+               + par.w_goal * (ss(X - gx, c["ag"]) + ss(H - gh, c["ag"]))
+               + par.w_cons * (ss(VX - cvx, c["ac"]) + ss(VY - cvy, c["ac"]))
+               + par.rho * (float(SF.sum()) + float(SR.sum())))
+        if par.w_accel:
+            fun += par.w_accel * (ss(AX) + ss(AY))
+        if par.w_daccel:
+            ap = c["a_prev"]
+            fun += par.w_daccel * (ss(np.diff(AX, prepend=ap[:, :1], axis=1))
+                                   + ss(np.diff(AY, prepend=ap[:, 1:], axis=1)))
         # auxiliary variables of inactive terms must be zero, active ones the residual
-        e_res = [
+        e_res = [] if "ea" not in v else [
             np.where(c["af"], v["ea"] - (X - c["tgt_f"]), v["ea"]),
             np.where(c["ac"], v["ecx"] - (VX - cvx), v["ecx"]),
             np.where(c["ac"], v["ecy"] - (VY - cvy), v["ecy"]),
             np.where(c["ag"], v["egx"] - (X - gx), v["egx"]),
             np.where(c["ag"], v["egh"] - (H - gh), v["egh"]),
         ]
-        # dynamics from the initial state
-        Xp = np.hstack([b.pos[:, :1], X[:, :-1]])
-        Hp = np.hstack([b.pos[:, 1:], H[:, :-1]])
-        VXp = np.hstack([b.vel[:, :1], VX[:, :-1]])
-        VYp = np.hstack([b.vel[:, 1:], VY[:, :-1]])
-        dyn = [X - (Xp + dt * VXp + 0.5 * dt * dt * AX), H - (Hp + dt * VYp + 0.5 * dt * dt * AY),
-               VX - (VXp + dt * AX), VY - (VYp + dt * AY)]
-        viol = [np.abs(r).max() for r in dyn + e_res]
+        viol = [float(np.abs(r).max()) for r in e_res]
+        # dynamics from the initial state: step 0 from (pos, vel), then step to step
+        h2 = 0.5 * dt * dt
+        for P_, V_, A_, p0, v0 in ((X, VX, AX, b.pos[:, 0], b.vel[:, 0]),
+                                   (H, VY, AY, b.pos[:, 1], b.vel[:, 1])):
+            viol.append(float(np.abs(P_[:, 0] - (p0 + dt * v0 + h2 * A_[:, 0])).max()))
+            viol.append(float(np.abs(V_[:, 0] - (v0 + dt * A_[:, 0])).max()))
+            if self.n > 1:
+                viol.append(float(np.abs(P_[:, 1:] - (P_[:, :-1] + dt * V_[:, :-1]
+                                                      + h2 * A_[:, 1:])).max()))
+                viol.append(float(np.abs(V_[:, 1:] - (V_[:, :-1] + dt * A_[:, 1:])).max()))
         viol.append(np.where(c["af"], X - SF - c["tgt_f"], 0.0).max(initial=0.0))
         viol.append(np.where(c["ar"], c["tgt_r"] - X - SR, 0.0).max(initial=0.0))
-        viol.append(np.maximum(-SF, 0).max())
-        viol.append(np.maximum(-SR, 0).max())
-        viol.append(np.maximum(-VX, 0).max())
-        viol.append(np.maximum(VX - par.v_max, 0).max())
+        viol += [-SF.min(), -SR.min(), -VX.min(), VX.max() - par.v_max]
         amax, adiag = _accel_limits(par)
-        viol.append(np.maximum(np.maximum(np.abs(AX), np.abs(AY)) - amax, 0).max())
+        viol += [AX.max() - amax, -AX.min() - amax, AY.max() - amax, -AY.min() - amax]
         if adiag is not None:
-            viol.append(np.maximum(np.maximum(np.abs(AX + AY), np.abs(AX - AY))
-                                   - adiag, 0).max())
-        return float(fun), float(max(viol))
+            for d in (AX + AY, AX - AY):
+                viol += [d.max() - adiag, -d.min() - adiag]
+        return float(fun), float(max(0.0, *viol))
 
     # -------------------------------------------------------------- CVXPY model
     def cvxpy_model(self) -> CpfCvxpy:
