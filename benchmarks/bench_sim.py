@@ -14,8 +14,9 @@ Reports the median wall time per step (the first step, which sets up the solvers
 excluded; with ``--repeat R`` the smallest of the R medians, which filters out other
 load on a shared machine, and the range of the R medians), microseconds per
 aircraft-step, the real-time factor (simulated seconds per wall second), the slope of
-log(time) vs log(N) for N >= 100 (1 means linear), the osqp-blocks / daqp ratio per N
-and, for the QP policy, the steps that fell back to the gradient policy and how the QPs
+log(time) vs log(N) for N >= 100 (1 means linear), the median wall time of the policy
+call alone, the osqp-blocks / daqp ratios per N (whole step and policy call) and, for the
+QP policy, the steps that fell back to the gradient policy and how the QPs
 were solved (certified from the cached working set / by DAQP). ``--main-job`` also
 times ``uamopt simulate``'s flight (paper scenario, 30 s, gradient policy, lattice
 planner) end to end, planner included.
@@ -44,23 +45,41 @@ def scenario_for(n: int, steps: int) -> Scenario:
     })
 
 
+class _Timed:
+    """A policy with the wall time of each of its calls recorded (the rest of the step is
+    the simulator's: channel, assignment, conflicts, switching, log)."""
+
+    def __init__(self, policy):
+        self.inner, self.name, self.times = policy, policy.name, []
+
+    def __call__(self, st, fields):
+        t0 = time.perf_counter()
+        a = self.inner(st, fields)
+        self.times.append(time.perf_counter() - t0)
+        return a
+
+
 def _policy(name: str, sc: Scenario):
-    if name == "qp/osqp-blocks":
-        p = CpfQpPolicy(sc, 2 * max(1, sc.aircraft.generator.n_per_layer), backend="osqp-blocks")
-        p.name = name
-        return p
-    return name
+    n = 2 * max(1, sc.aircraft.generator.n_per_layer)
+    if name == "gradient":
+        from uamopt.control.cpf_gradient import CpfGradientPolicy
+
+        return _Timed(CpfGradientPolicy(sc))
+    p = CpfQpPolicy(sc, n, backend="osqp-blocks" if name == "qp/osqp-blocks" else "daqp")
+    p.name = name
+    return _Timed(p)
 
 
-def _one(sc: Scenario, policy: str, planner: str) -> tuple[float, int, dict, int]:
-    sim = Simulator(sc, policy=_policy(policy, sc), planner=planner, seed=0)
+def _one(sc: Scenario, policy: str, planner: str) -> tuple[float, float, int, dict, int]:
+    pol = _policy(policy, sc)
+    sim = Simulator(sc, policy=pol, planner=planner, seed=0)
     stamps: list[float] = []
     sim.run(lambda k, _n, out=stamps: out.append(time.perf_counter()))
     per_step = np.diff(stamps)[1:]  # drop the first step (solver setup)
-    extras = getattr(sim.policy, "last_extras", None) or {}
+    extras = getattr(pol.inner, "last_extras", None) or {}
     info = {k: extras[k] for k in ("n_warm", "n_seeded", "n_daqp") if k in extras}
-    return float(np.median(per_step)), int(getattr(sim.policy, "n_fallbacks", 0)), info, \
-        sim.state.n
+    return float(np.median(per_step)), float(np.median(pol.times[1:-1])), \
+        int(getattr(pol.inner, "n_fallbacks", 0)), info, sim.state.n
 
 
 def bench(n: int, policies: list[str], steps: int, planner: str, repeat: int = 1) -> list[dict]:
@@ -68,18 +87,20 @@ def bench(n: int, policies: list[str], steps: int, planner: str, repeat: int = 1
     machine's other load hits all of them alike; ratios come from the same repeats)."""
     sc = scenario_for(n, steps)
     meds: dict[str, list[float]] = {p: [] for p in policies}
+    pols: dict[str, list[float]] = {p: [] for p in policies}
     last: dict[str, tuple[int, dict, int]] = {}
     for _ in range(max(1, repeat)):
         for p in policies:
-            med, fb, info, n_ac = _one(sc, p, planner)
+            med, pmed, fb, info, n_ac = _one(sc, p, planner)
             meds[p].append(med)
+            pols[p].append(pmed)
             last[p] = (fb, info, n_ac)
     rows = []
     for p in policies:
         med = min(meds[p])
         fb, info, n_ac = last[p]
         rows.append(dict(n=n_ac, policy=p, planner=planner, step_s=med, step_s_repeats=meds[p],
-                         us_per_aircraft_step=1e6 * med / n_ac,
+                         policy_s_repeats=pols[p], us_per_aircraft_step=1e6 * med / n_ac,
                          real_time_factor=sc.time.dt_s / med, qp_fallbacks=fb, last_step=info))
     return rows
 
@@ -126,20 +147,24 @@ def main() -> None:
         for r in bench(n, use, a.steps, a.planner, a.repeat):
             rows.append(r)
             rep = "/".join(f"{1e3 * t:.1f}" for t in r["step_s_repeats"])
+            prep = "/".join(f"{1e3 * t:.1f}" for t in r["policy_s_repeats"])
             fb = f"  fallbacks {r['qp_fallbacks']} {r['last_step']}" if "qp" in r["policy"] else ""
             print(f"{r['policy']:15s} N={r['n']:6d}  {1e3 * r['step_s']:9.2f} ms/step ({rep})  "
                   f"{r['us_per_aircraft_step']:8.2f} us/ac-step  "
-                  f"real-time x{r['real_time_factor']:8.2f}{fb}", flush=True)
+                  f"real-time x{r['real_time_factor']:8.2f}  policy ms ({prep}){fb}", flush=True)
     for policy in policies:
         if sum(r["policy"] == policy for r in rows) >= 2:
             print(f"{policy:15s} slope d log t / d log N (N >= 100): {slope(rows, policy):.2f}")
     rep = {(r["policy"], r["n"]): np.array(r["step_s_repeats"]) for r in rows}
+    pol = {(r["policy"], r["n"]): np.array(r["policy_s_repeats"]) for r in rows}
     for n in sizes:
         if ("qp", n) in rep and ("qp/osqp-blocks", n) in rep:
             ratio = rep[("qp/osqp-blocks", n)] / rep[("qp", n)]  # repeat by repeat
+            pr = pol[("qp/osqp-blocks", n)] / pol[("qp", n)]
             print(f"N={n:6d}  osqp-blocks / daqp per step: min-of-repeats "
                   f"{rep[('qp/osqp-blocks', n)].min() / rep[('qp', n)].min():.1f}x, "
-                  f"per repeat {ratio.min():.1f}-{ratio.max():.1f}x")
+                  f"per repeat {ratio.min():.1f}-{ratio.max():.1f}x; policy call alone "
+                  f"per repeat {pr.min():.1f}-{pr.max():.1f}x")
     out = dict(rows=rows)
     if a.main_job:
         mj = main_job(a.repeat)

@@ -143,29 +143,25 @@ class _ParamMap:
     """One (pattern, working set): the KKT point and its certificate as affine maps of
     the pattern's parameters ``th`` (:class:`~uamopt.formulations.cpf_condensed.ParamMaps`).
 
-    ``th @ M = [u | lam * sign | s | cu]``: the inputs, the signed multipliers of the
-    active rows (>= 0 at a certified point), the distance ``s`` of inactive rows to each
-    finite bound (>= 0) and those rows' values (they scale the tolerance). Inactive rows
-    with constant bounds on at most two inputs (the acceleration polygon, ``s >= 0``) are
-    checked on ``u`` directly: ``c1 u[i1] + c2 u[i2]`` against the bounds widened by the
-    tolerance (``d_lo``, ``d_up``); they cost no product.
+    ``th @ M = [u | margins]``: the inputs, then one margin per condition of the KKT
+    certificate, each ``>= 0`` when it holds with the *absolute* tolerances (a multiplier
+    of an active row: ``lam * sign + dual_tol``; an inactive row's distance to a finite
+    bound: ``+ primal_tol``, or for a constant bound ``+ primal_tol (1 + |bound|)``).
+    Those imply the relative tolerances of :func:`_certify`; where one fails,
+    :func:`_certify_params` applies the relative ones exactly (``CU``: the row values of
+    the rows with bounds that move; ``F``: the linear cost, for ``max(1, |f|)``).
     """
 
     M: np.ndarray
     nu: int
     na: int
-    ns: int
-    s_of: np.ndarray  # column in cu of each s column
-    i1: np.ndarray
-    c1: np.ndarray
-    i2: np.ndarray
-    c2: np.ndarray
-    d_lo: np.ndarray
-    d_up: np.ndarray
+    var_s: np.ndarray  # margin columns (after the multipliers) of rows with moving bounds
+    var_of: np.ndarray  # their column in CU
+    CU: np.ndarray
 
 
 def _param_map(pm: Any, kk: tuple[np.ndarray, np.ndarray, np.ndarray],
-               tol: float) -> _ParamMap:
+               s: dict[str, Any]) -> _ParamMap:
     Kinv, act, sgn = kk
     pat = pm.pattern
     nu, nc = pat.nu, pat.nc
@@ -179,56 +175,48 @@ def _param_map(pm: Any, kk: tuple[np.ndarray, np.ndarray, np.ndarray],
     BW = np.where(sgn > 0, UP[:, act], LO[:, act])
     S = np.hstack([-F, BW]) @ Kinv  # Kinv is symmetric
     inact = np.setdiff1d(np.arange(nc), act)
-    const = ~np.isin(inact, pm.var_lo) & ~np.isin(inact, pm.var_up)
-    nnz = np.count_nonzero(pat.C[inact], axis=1)
-    direct = inact[const & (nnz <= 2)]
-    mapped = inact[~(const & (nnz <= 2))]
-    # direct rows: c1 u[i1] + c2 u[i2] (c2 = 0 for one input)
-    Cd = pat.C[direct]
-    order = np.argsort(Cd == 0, axis=1, kind="stable")[:, :2]  # the nonzero columns first
-    i1, i2 = order[:, 0], order[:, 1]
-    c1 = Cd[np.arange(direct.size), i1]
-    c2 = Cd[np.arange(direct.size), i2]
-    lo0, up0 = pm.lo0[direct], pm.up0[direct]
-    d_lo = lo0 - tol * (1.0 + np.abs(np.nan_to_num(lo0, neginf=0.0)))
-    d_up = up0 + tol * (1.0 + np.abs(np.nan_to_num(up0, posinf=0.0)))
-    # mapped rows: distance to each finite bound, and the row value
-    CU = S[:, :nu] @ pat.C[mapped].T
-    fin_up = np.flatnonzero(np.isfinite(pm.up0[mapped]))
-    fin_lo = np.flatnonzero(np.isfinite(pm.lo0[mapped]))
-    s_up = UP[:, mapped[fin_up]] - CU[:, fin_up]
-    s_lo = CU[:, fin_lo] - LO[:, mapped[fin_lo]]
-    M = np.hstack([S[:, :nu], S[:, nu:] * sgn, s_up, s_lo, CU])
+    moving = np.isin(inact, pm.var_lo) | np.isin(inact, pm.var_up)
+    CU = S[:, :nu] @ pat.C[inact].T
+    lam = S[:, nu:] * sgn
+    lam[0] += s["dual_tol"]
+    cols, var_s, var_of = [lam], [], []
+    j = act.size
+    for bound, sign in ((UP, 1.0), (LO, -1.0)):
+        fin = np.flatnonzero(np.isfinite(bound[0, inact]))
+        marg = sign * (bound[:, inact[fin]] - CU[:, fin])
+        b0 = np.abs(bound[0, inact[fin]])
+        marg[0] += s["primal_tol"] * np.where(moving[fin], 1.0, 1.0 + b0)
+        cols.append(marg)
+        mv = np.flatnonzero(moving[fin])
+        var_s.append(j + mv)
+        var_of.append(fin[mv])
+        j += fin.size
+    M = np.hstack([S[:, :nu], *cols])
     return _ParamMap(M=np.ascontiguousarray(M), nu=nu, na=act.size,
-                     ns=fin_up.size + fin_lo.size, s_of=np.concatenate([fin_up, fin_lo]),
-                     i1=i1, c1=c1, i2=i2, c2=c2, d_lo=d_lo, d_up=d_up)
+                     var_s=np.concatenate(var_s), var_of=np.concatenate(var_of), CU=CU)
 
 
 def _certify_params(pm: Any, wm: _ParamMap, th: np.ndarray, s: dict[str, Any]
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_certify` from the parameters ``th`` ``[B, |cols|]``, as one product: rows
-    within ``primal_tol`` (relative to the row value, or for constant bounds to the
-    bound: the same at the bound up to ``primal_tol^2``), multipliers
-    ``>= -dual_tol * max(1, |f|)``."""
+    """:func:`_certify` from the parameters ``th`` ``[B, |cols|]``, as one product and
+    one test; the relative tolerances (rows: ``primal_tol (1 + |row|)``, for constant
+    bounds ``(1 + |bound|)``, the same at the bound up to ``primal_tol^2``; multipliers:
+    ``dual_tol max(1, |f|)``) only where the absolute ones fail."""
     out = th @ wm.M
-    nu, na, ns = wm.nu, wm.na, wm.ns
-    u = out[:, :nu]
-    j = nu + na
-    cu = out[:, j + ns:]
-    ok = np.all(out[:, j:j + ns] >= -s["primal_tol"] * (1.0 + np.abs(cu[:, wm.s_of])),
-                axis=1)
-    if wm.i1.size:
-        cd = u[:, wm.i1] * wm.c1 + u[:, wm.i2] * wm.c2
-        ok &= np.all(cd <= wm.d_up, axis=1) & np.all(cd >= wm.d_lo, axis=1)
-    if na:
-        lam = out[:, nu:j].min(axis=1)
-        strict = lam >= -s["dual_tol"]  # max(1, |f|) >= 1: enough for most
-        maybe = ok & ~strict
-        if np.any(maybe):  # the exact scale where it matters
-            f = th[maybe] @ pm.M[:, :nu]
-            strict[maybe] = lam[maybe] >= -s["dual_tol"] * np.maximum(1.0, np.abs(f).max(axis=1))
-        ok &= strict
-    return u, ok
+    nu, na = wm.nu, wm.na
+    marg = out[:, nu:]
+    ok = np.all(marg >= 0.0, axis=1)
+    if not np.all(ok):
+        bad = np.flatnonzero(~ok)
+        mb, tb = marg[bad], th[bad]
+        cu = tb @ wm.CU[:, wm.var_of]
+        rel = mb.copy()
+        rel[:, wm.var_s] += s["primal_tol"] * np.abs(cu)
+        if na:
+            f = tb @ pm.M[:, :nu]
+            rel[:, :na] += s["dual_tol"] * (np.maximum(1.0, np.abs(f).max(axis=1)) - 1.0)[:, None]
+        ok[bad] = np.all(rel >= 0.0, axis=1)
+    return out[:, :nu], ok
 
 
 def _hash(w: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -368,12 +356,12 @@ class _Solver:
         return U
 
     def param_map(self, pm: Any, w: np.ndarray) -> Any:
-        key = w.tobytes() + np.float64(self.s["primal_tol"]).tobytes()
+        key = w.tobytes() + np.array([self.s["primal_tol"], self.s["dual_tol"]], dtype=float).tobytes()
         if key not in pm.wmaps:
             if len(pm.wmaps) >= self.s["max_kkt_cache"]:
                 pm.wmaps.clear()
             kk = self.kkt(pm.pattern, w)
-            pm.wmaps[key] = None if kk is None else _param_map(pm, kk, self.s["primal_tol"])
+            pm.wmaps[key] = None if kk is None else _param_map(pm, kk, self.s)
         return pm.wmaps[key]
 
     def _kkt_holds(self, pat: Any, x: np.ndarray, lam: np.ndarray, f: np.ndarray,
@@ -456,7 +444,8 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         sol = _Solver(st, s)
         if inputs_model:
             x = sol.solve_params(st.cond).reshape(-1)
-            n_patterns = len(set(st.cond.pattern_codes().tolist()))
+            assert st.key_code is not None
+            n_patterns = int(np.unique(st.key_code).size)
         else:
             groups = st.cond.refresh()
             inputs = {gi: sol.group(g) for gi, g in enumerate(groups)}

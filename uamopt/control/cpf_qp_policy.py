@@ -68,6 +68,7 @@ class CpfQpPolicy:
         self.fallback = CpfGradientPolicy(scenario)
         self.reference_goals = scenario.planning.goal == "reference"
         self.n_fallbacks = 0
+        self.last_extras: dict[str, Any] = {}
 
     def _batch(self, st):
         from uamopt.formulations.cpf_qp import CpfBatch
@@ -116,6 +117,7 @@ class CpfQpPolicy:
             # The toolkit's finalize() demotes a point whose violation exceeds 1e-6 to
             # "infeasible"; at the policy's tolerance (1e-4) that is normal, so the point is
             # judged by its own violation. limit_acceleration() clips what is applied anyway.
+            self.last_extras = res.extras  # how the step was solved (benchmarks read it)
             ok = res.max_violation <= self.accept_violation and np.all(np.isfinite(res.x))
             a = self.model.first_accelerations(res.x) if ok else None
         except Exception:  # noqa: BLE001 - one bad step must not stop the flight

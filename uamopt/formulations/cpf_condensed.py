@@ -401,15 +401,17 @@ class CpfInputQp:
         b = self.full.batch
         if b is None:
             raise RuntimeError("CpfInputQp.update(batch) must be called first")
-        u = np.asarray(x, dtype=float).reshape(self.m, len(INPUTS), self.n)
-        pos, vel = b.pos, b.vel
-        st = np.empty((4, self.m, self.n))
+        u = np.moveaxis(np.asarray(x, dtype=float).reshape(self.m, len(INPUTS), self.n),
+                        1, 0).copy()  # [4, M, N]: a_x, a_y, s_f, s_r
+        # the state [x, h, vx, vy] as [4, M] rows, flown step by step
+        pos, vel = b.pos.T, b.vel.T
+        traj = np.empty((self.n, 4, self.m))
         for k in range(self.n):
-            pos, vel = double_integrator_step(pos, vel, u[:, :2, k], self.par.dt)
-            st[0, :, k], st[1, :, k] = pos[:, 0], pos[:, 1]
-            st[2, :, k], st[3, :, k] = vel[:, 0], vel[:, 1]
+            pos, vel = double_integrator_step(pos, vel, u[:2, :, k], self.par.dt)
+            traj[k, :2], traj[k, 2:] = pos, vel
+        st = np.moveaxis(traj, 0, 2).copy()  # [4, M, N]
         v = dict(zip(("x", "h", "vx", "vy"), st, strict=True))
-        v.update(zip(("ax", "ay", "sf", "sr"), np.moveaxis(u, 1, 0).copy(), strict=True))
+        v.update(zip(("ax", "ay", "sf", "sr"), u, strict=True))
         return v
 
     def evaluate(self, x: Any) -> tuple[float, float]:

@@ -631,35 +631,23 @@ class CpfQp:
         X, H, VX, VY, AX, AY = (v[k] for k in ("x", "h", "vx", "vy", "ax", "ay"))
         SF, SR = v["sf"], v["sr"]
 
-        def ss(d: FloatArray, mask: NDArray[np.bool_] | None = None) -> float:
-            """Sum of squares (of the entries where ``mask``): one pass, no reduction
-            temporaries (it runs once per step on every aircraft)."""
-            if mask is not None:
-                if mask.strides[-1] == 0:  # one flag per aircraft: zero the others' rows
-                    d = np.array(d)
-                    d[~mask[:, 0]] = 0.0
-                else:
-                    d = np.where(mask, d, 0.0)
-            d = np.ascontiguousarray(d).ravel()
-            return float(d @ d)
-
         # objective, field by field
+        attr = np.where(c["af"], (X - c["tgt_f"]) ** 2, 0.0)
+        stab = (VX - c["v_t"]) ** 2 + VY**2
+        layer = (H - c["h_l"][:, None]) ** 2
         gx = c["g_x"]
         gh = np.nan_to_num(b.goal[:, 1:])
+        goal = np.where(c["ag"], (X - gx) ** 2 + (H - gh) ** 2, 0.0)
         cvx = np.nan_to_num(b.consensus_v[:, :1])
         cvy = np.nan_to_num(b.consensus_v[:, 1:])
-        fun = (par.w_attr * ss(X - c["tgt_f"], c["af"])
-               + par.w_stab * (ss(VX - c["v_t"]) + ss(VY))
-               + par.w_layer * ss(H - c["h_l"][:, None])
-               + par.w_goal * (ss(X - gx, c["ag"]) + ss(H - gh, c["ag"]))
-               + par.w_cons * (ss(VX - cvx, c["ac"]) + ss(VY - cvy, c["ac"]))
-               + par.rho * (float(SF.sum()) + float(SR.sum())))
-        if par.w_accel:
-            fun += par.w_accel * (ss(AX) + ss(AY))
-        if par.w_daccel:
-            ap = c["a_prev"]
-            fun += par.w_daccel * (ss(np.diff(AX, prepend=ap[:, :1], axis=1))
-                                   + ss(np.diff(AY, prepend=ap[:, 1:], axis=1)))
+        cons = np.where(c["ac"], (VX - cvx) ** 2 + (VY - cvy) ** 2, 0.0)
+        fun = (par.w_attr * attr.sum() + par.w_stab * stab.sum() + par.w_layer * layer.sum()
+               + par.w_goal * goal.sum() + par.w_cons * cons.sum()
+               + par.w_accel * (AX**2 + AY**2).sum() + par.rho * (SF.sum() + SR.sum()))
+        ap = c["a_prev"]
+        dax = np.diff(np.hstack([ap[:, :1], AX]), axis=1)
+        day = np.diff(np.hstack([ap[:, 1:], AY]), axis=1)
+        fun += par.w_daccel * float((dax**2 + day**2).sum())
         # auxiliary variables of inactive terms must be zero, active ones the residual
         e_res = [] if "ea" not in v else [
             np.where(c["af"], v["ea"] - (X - c["tgt_f"]), v["ea"]),
