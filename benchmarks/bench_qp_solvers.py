@@ -16,7 +16,10 @@ condensed QP (``uamopt.formulations.cpf_condensed``) is solved one call per airc
   curvature) where they are installed (they are not dependencies of uamopt);
 
 and by the ``daqp`` backend itself (batched certified working sets, DAQP where they
-changed) and ``osqp-blocks`` (the former QP-policy solver, one OSQP per aircraft). Times
+changed) on the full-space model (``daqp backend``) and on the QP policy's model over the
+inputs (``daqp inputs``: step parameters through the per-pattern maps, the parametric
+certificate), and by ``osqp-blocks`` (the former QP-policy solver, one OSQP per
+aircraft). Times
 are per aircraft-solve, median over the steps after the first; accuracy is the worst
 first-step acceleration difference [m/s^2] and relative objective difference to OSQP.
 """
@@ -36,7 +39,7 @@ from conftest import random_traffic  # noqa: E402 - the one traffic generator
 from uamopt import scenario
 from uamopt.backends import get
 from uamopt.formulations import cpf_qp
-from uamopt.formulations.cpf_condensed import CondensedCpf
+from uamopt.formulations.cpf_condensed import CondensedCpf, CpfInputQp
 
 HIGH = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 200000}
 BIG = 1e30
@@ -115,14 +118,15 @@ def main() -> None:
             print(f"({name} not installed: skipped)")
     model = cpf_qp.CpfQp(scn, m)
     blocks_model = cpf_qp.CpfQp(scn, m)
+    inputs_model = CpfInputQp(scn, m)
     cond = CondensedCpf(model)
     states = {k: [dict() for _ in range(m)] for k in solvers}
-    times = {k: [] for k in [*solvers, "daqp backend", "osqp-blocks"]}
+    times = {k: [] for k in [*solvers, "daqp backend", "daqp inputs", "osqp-blocks"]}
     err = {k: 0.0 for k in times}
     batch = random_traffic(rng, scn, m, gap_m=(60.0, 250.0))
     for step in range(a.steps + 1):
         ref_model = cpf_qp.CpfQp(scn, m)  # a cold reference every step
-        for md in (model, ref_model, blocks_model):
+        for md in (model, ref_model, blocks_model, inputs_model):
             md.update(batch)
         ref = get("osqp").solve(ref_model, HIGH)
         a_ref = ref_model.first_accelerations(ref.x)
@@ -142,7 +146,8 @@ def main() -> None:
                             )
             err[name + " obj"] = max(err.get(name + " obj", 0.0),
                                      abs(fun - ref.fun) / max(1.0, abs(ref.fun)))
-        for name, md in (("daqp backend", model), ("osqp-blocks", blocks_model)):
+        for name, md in (("daqp backend", model), ("daqp inputs", inputs_model),
+                         ("osqp-blocks", blocks_model)):
             r = get(name.split()[0]).solve(md, {} if name != "osqp-blocks" else
                                            {"eps_abs": 1e-6, "eps_rel": 1e-6})
             if step:

@@ -307,3 +307,34 @@ def test_parametric_maps_refuse_a_qp_that_depends_on_absolute_positions():
     model.set_step(random_traffic(rng, scn, 5))
     with pytest.raises(ValueError, match="absolute x positions"):
         Cond(model).refresh_params()
+
+
+def test_inputs_model_follows_pattern_changes_between_steps():
+    """Aircraft whose leader, follower, neighbours or goal appear or vanish between steps
+    change pattern: their cached working set is looked up again for the new pattern, and
+    the answer still agrees with OSQP."""
+    import dataclasses
+
+    scn = scenario.default()
+    rng = np.random.default_rng(31)
+    m = 48
+    base = random_traffic(rng, scn, m, gap_m=(60.0, 250.0))
+    md = None
+    for shift in (0, 5, 11):
+        code = (np.arange(m) + shift) % 16
+        nan = np.nan
+        batch = dataclasses.replace(
+            base,
+            front_x=np.where(code & 1, base.pos[:, 0] + 150.0, nan),
+            front_vx=np.where(code & 1, 55.0, nan),
+            rear_x=np.where(code & 2, base.pos[:, 0] - 130.0, nan),
+            rear_vx=np.where(code & 2, 60.0, nan),
+            consensus_v=np.where((code & 4)[:, None] > 0, [[58.0, 0.3]], nan),
+            goal=np.where((code & 8)[:, None] > 0, base.goal, nan))
+        full = cpf_qp.CpfQp(scn, m)
+        full.update(batch)
+        if md is None:
+            md = _inputs_model(scn, batch)
+        else:
+            md.update(batch)
+        _agree_inputs(md, get("daqp").solve(md, {}), full, get("osqp").solve(full, HIGH))

@@ -306,7 +306,8 @@ class _Solver:
         (:func:`_param_map`), DAQP for the rest as in :meth:`group`."""
         st, s = self.st, self.s
         m = st.ws.shape[0]
-        if st.key is None or not s["warm_start"]:
+        if st.key is None or not s["warm_start"] or len(st.sets or ()) > max(4 * m, 1 << 16):
+            # (re)start the ids; a long flight's retired working sets are dropped here
             st.key = np.full(m, -1, dtype=np.int64)
             st.key_code = np.full(m, -1, dtype=np.int64)
             st.ids, st.sets = {}, []

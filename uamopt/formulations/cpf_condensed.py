@@ -375,7 +375,8 @@ class CpfInputQp:
     order of :data:`~uamopt.formulations.cpf_qp.INPUTS`), in physical units.
     :meth:`evaluate` flies the inputs through the exact ZOH dynamics
     (:func:`~uamopt.physics.kinematics.double_integrator_step`) and judges the states
-    with the full model's own ``evaluate_physical``.
+    with the full model's own ``evaluate_physical`` (objective and every inequality row;
+    the dynamics hold by construction).
     """
 
     family = "cpf_qp"
@@ -416,8 +417,9 @@ class CpfInputQp:
 
     def evaluate(self, x: Any) -> tuple[float, float]:
         """(objective, maximum violation) from the physical quantities (the full model's
-        field-by-field evaluation, on the states the inputs fly)."""
-        return self.full.evaluate_physical(self.unpack(x))
+        field-by-field evaluation, on the states the inputs fly; the dynamics are not
+        constraints of this model, they hold by construction)."""
+        return self.full.evaluate_physical(self.unpack(x), dynamics=False)
 
     def first_accelerations(self, x: Any) -> FloatArray:
         """Accelerations ``[M, 2]`` of the first step [m/s^2]: what to apply."""

@@ -620,10 +620,13 @@ class CpfQp:
         self._need_update()
         return self.evaluate_physical(self.unpack(x))
 
-    def evaluate_physical(self, v: dict[str, FloatArray]) -> tuple[float, float]:
+    def evaluate_physical(self, v: dict[str, FloatArray], *,
+                          dynamics: bool = True) -> tuple[float, float]:
         """:meth:`evaluate` on named physical ``[M, N]`` arrays (keys of :data:`VARS`;
         without the auxiliary ``e*`` keys their rows are not checked: the condensed
-        model has no such variables). Needs :meth:`set_step` only."""
+        model has no such variables). ``dynamics=False`` skips the dynamics rows, for
+        states that were flown from the inputs by the ZOH step itself (they hold by
+        construction). Needs :meth:`set_step` only."""
         b, par, c = self.batch, self.par, self._cache
         if b is None:
             raise RuntimeError("CpfQp.set_step(batch) must be called before evaluating")
@@ -660,7 +663,7 @@ class CpfQp:
         # dynamics from the initial state: step 0 from (pos, vel), then step to step
         h2 = 0.5 * dt * dt
         for P_, V_, A_, p0, v0 in ((X, VX, AX, b.pos[:, 0], b.vel[:, 0]),
-                                   (H, VY, AY, b.pos[:, 1], b.vel[:, 1])):
+                                   (H, VY, AY, b.pos[:, 1], b.vel[:, 1])) if dynamics else ():
             viol.append(float(np.abs(P_[:, 0] - (p0 + dt * v0 + h2 * A_[:, 0])).max()))
             viol.append(float(np.abs(V_[:, 0] - (v0 + dt * A_[:, 0])).max()))
             if self.n > 1:
