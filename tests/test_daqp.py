@@ -235,6 +235,22 @@ def test_inputs_model_receding_steps_with_references(m, gap):
         assert slack < 1e-6
 
 
+def _with_patterns(batch, code):
+    """``batch`` with presence pattern ``code[i]`` (bit 0 leader, 1 follower,
+    2 consensus neighbours, 3 goal; ``cpf_qp.FLAGS``) for aircraft ``i``."""
+    import dataclasses
+
+    nan = np.nan
+    return dataclasses.replace(
+        batch,
+        front_x=np.where(code & 1, batch.pos[:, 0] + 150.0, nan),
+        front_vx=np.where(code & 1, 55.0, nan),
+        rear_x=np.where(code & 2, batch.pos[:, 0] - 130.0, nan),
+        rear_vx=np.where(code & 2, 60.0, nan),
+        consensus_v=np.where((code & 4)[:, None] > 0, [[58.0, 0.3]], nan),
+        goal=np.where((code & 8)[:, None] > 0, batch.goal, nan))
+
+
 def test_parametric_maps_equal_the_condensed_full_space_data():
     """f, lo, up from the step parameters through the per-pattern maps equal those
     condensed from the full-space q, l, u, on traffic with all 16 presence patterns; and
@@ -245,16 +261,8 @@ def test_parametric_maps_equal_the_condensed_full_space_data():
     rng = np.random.default_rng(21)
     m, n = 96, scn.cpf.horizon_steps
     batch = random_traffic(rng, scn, m, gap_m=(40.0, 250.0))
-    code = np.arange(m) % 16
-    nan = np.nan
     batch = dataclasses.replace(
-        batch,
-        front_x=np.where(code & 1, batch.pos[:, 0] + 150.0, nan),
-        front_vx=np.where(code & 1, 55.0, nan),
-        rear_x=np.where(code & 2, batch.pos[:, 0] - 130.0, nan),
-        rear_vx=np.where(code & 2, 60.0, nan),
-        consensus_v=np.where((code & 4)[:, None] > 0, [[58.0, 0.3]], nan),
-        goal=np.where((code & 8)[:, None] > 0, batch.goal, nan),
+        _with_patterns(batch, np.arange(m) % 16),
         goal_x_ref=batch.pos[:, :1] + 57.0 * scn.time.dt_s * np.arange(1, n + 1),
         accel_prev=rng.uniform(-1, 1, (m, 2)))
     full = cpf_qp.CpfQp(scn, m)
@@ -313,7 +321,6 @@ def test_inputs_model_follows_pattern_changes_between_steps():
     """Aircraft whose leader, follower, neighbours or goal appear or vanish between steps
     change pattern: their cached working set is looked up again for the new pattern, and
     the answer still agrees with OSQP."""
-    import dataclasses
 
     scn = scenario.default()
     rng = np.random.default_rng(31)
@@ -321,16 +328,7 @@ def test_inputs_model_follows_pattern_changes_between_steps():
     base = random_traffic(rng, scn, m, gap_m=(60.0, 250.0))
     md = None
     for shift in (0, 5, 11):
-        code = (np.arange(m) + shift) % 16
-        nan = np.nan
-        batch = dataclasses.replace(
-            base,
-            front_x=np.where(code & 1, base.pos[:, 0] + 150.0, nan),
-            front_vx=np.where(code & 1, 55.0, nan),
-            rear_x=np.where(code & 2, base.pos[:, 0] - 130.0, nan),
-            rear_vx=np.where(code & 2, 60.0, nan),
-            consensus_v=np.where((code & 4)[:, None] > 0, [[58.0, 0.3]], nan),
-            goal=np.where((code & 8)[:, None] > 0, base.goal, nan))
+        batch = _with_patterns(base, (np.arange(m) + shift) % 16)
         full = cpf_qp.CpfQp(scn, m)
         full.update(batch)
         if md is None:
