@@ -15,7 +15,9 @@ excluded; with ``--repeat R`` the smallest of the R medians, which filters out o
 load on a shared machine, and the range of the R medians), microseconds per
 aircraft-step, the real-time factor (simulated seconds per wall second), the slope of
 log(time) vs log(N) for N >= 100 (1 means linear), the median wall time of the policy
-call alone, the osqp-blocks / daqp ratios per N (whole step and policy call) and, for the
+call alone, the median CPU time of the process per step (``time.process_time``: what the
+step costs this process, less sensitive to other load on a shared machine than the wall
+clock), the osqp-blocks / daqp ratios per N (whole step and policy call) and, for the
 QP policy, the steps that fell back to the gradient policy and how the QPs
 were solved (certified from the cached working set / by DAQP). ``--main-job`` also
 times ``uamopt simulate``'s flight (paper scenario, 30 s, gradient policy, lattice
@@ -70,16 +72,18 @@ def _policy(name: str, sc: Scenario):
     return _Timed(p)
 
 
-def _one(sc: Scenario, policy: str, planner: str) -> tuple[float, float, int, dict, int]:
+def _one(sc: Scenario, policy: str, planner: str
+         ) -> tuple[float, float, float, int, dict, int]:
     pol = _policy(policy, sc)
     sim = Simulator(sc, policy=pol, planner=planner, seed=0)
-    stamps: list[float] = []
-    sim.run(lambda k, _n, out=stamps: out.append(time.perf_counter()))
-    per_step = np.diff(stamps)[1:]  # drop the first step (solver setup)
+    stamps: list[tuple[float, float]] = []
+    sim.run(lambda k, _n, out=stamps: out.append((time.perf_counter(), time.process_time())))
+    per_step = np.diff(np.array(stamps), axis=0)[1:]  # drop the first step (solver setup)
     extras = getattr(pol.inner, "last_extras", None) or {}
     info = {k: extras[k] for k in ("n_warm", "n_seeded", "n_daqp") if k in extras}
-    return float(np.median(per_step)), float(np.median(pol.times[1:-1])), \
-        int(getattr(pol.inner, "n_fallbacks", 0)), info, sim.state.n
+    return float(np.median(per_step[:, 0])), float(np.median(per_step[:, 1])), \
+        float(np.median(pol.times[1:-1])), int(getattr(pol.inner, "n_fallbacks", 0)), info, \
+        sim.state.n
 
 
 def bench(n: int, policies: list[str], steps: int, planner: str, repeat: int = 1) -> list[dict]:
@@ -88,11 +92,13 @@ def bench(n: int, policies: list[str], steps: int, planner: str, repeat: int = 1
     sc = scenario_for(n, steps)
     meds: dict[str, list[float]] = {p: [] for p in policies}
     pols: dict[str, list[float]] = {p: [] for p in policies}
+    cpus: dict[str, list[float]] = {p: [] for p in policies}
     last: dict[str, tuple[int, dict, int]] = {}
     for _ in range(max(1, repeat)):
         for p in policies:
-            med, pmed, fb, info, n_ac = _one(sc, p, planner)
+            med, cmed, pmed, fb, info, n_ac = _one(sc, p, planner)
             meds[p].append(med)
+            cpus[p].append(cmed)
             pols[p].append(pmed)
             last[p] = (fb, info, n_ac)
     rows = []
@@ -100,7 +106,8 @@ def bench(n: int, policies: list[str], steps: int, planner: str, repeat: int = 1
         med = min(meds[p])
         fb, info, n_ac = last[p]
         rows.append(dict(n=n_ac, policy=p, planner=planner, step_s=med, step_s_repeats=meds[p],
-                         policy_s_repeats=pols[p], us_per_aircraft_step=1e6 * med / n_ac,
+                         policy_s_repeats=pols[p], cpu_step_s_repeats=cpus[p],
+                         us_per_aircraft_step=1e6 * med / n_ac,
                          real_time_factor=sc.time.dt_s / med, qp_fallbacks=fb, last_step=info))
     return rows
 
@@ -148,10 +155,12 @@ def main() -> None:
             rows.append(r)
             rep = "/".join(f"{1e3 * t:.1f}" for t in r["step_s_repeats"])
             prep = "/".join(f"{1e3 * t:.1f}" for t in r["policy_s_repeats"])
+            crep = "/".join(f"{1e3 * t:.1f}" for t in r["cpu_step_s_repeats"])
             fb = f"  fallbacks {r['qp_fallbacks']} {r['last_step']}" if "qp" in r["policy"] else ""
             print(f"{r['policy']:15s} N={r['n']:6d}  {1e3 * r['step_s']:9.2f} ms/step ({rep})  "
                   f"{r['us_per_aircraft_step']:8.2f} us/ac-step  "
-                  f"real-time x{r['real_time_factor']:8.2f}  policy ms ({prep}){fb}", flush=True)
+                  f"real-time x{r['real_time_factor']:8.2f}  policy ms ({prep})  "
+                  f"cpu ms/step ({crep}){fb}", flush=True)
     for policy in policies:
         if sum(r["policy"] == policy for r in rows) >= 2:
             print(f"{policy:15s} slope d log t / d log N (N >= 100): {slope(rows, policy):.2f}")
