@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from uamopt import backends, formulations, scenario
-from uamopt.result import Result, Status, finalize
+from uamopt.result import Result, Status
 
 
 def _solve(name: str, solver: str) -> Result:
     sc = scenario.load(name)
     model = formulations.build(sc)
-    b = backends.get(solver, sc.family)
-    return finalize(model, b.solve(model, dict(b.defaults)))
+    return backends.solve(model, backends.get(solver, sc.family))
 
 
 def test_result_is_subscriptable_like_optimize_result() -> None:
@@ -32,14 +31,11 @@ def test_shipped_cvxpy_profiles_solve_to_optimality_without_warnings(profile: st
     tol_feas = 1e-10 stopped 'almost solved': optimal_inaccurate and a raw UserWarning)."""
     import warnings
 
-    from uamopt.backends import profiles
-
     sc = scenario.load("cpf_qp/paper")
     model = formulations.build(sc)
-    b, settings, _ = profiles.resolve(profile, sc.family)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        res = finalize(model, b.solve(model, settings))
+        res = backends.solve(model, profile)
     assert res.status is Status.OPTIMAL, res.message
 
 
@@ -54,7 +50,7 @@ def test_cvxpy_warnings_go_into_the_result_message(solver: str) -> None:
     b = backends.get("cvxpy", sc.family)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a warning escaping the backend fails here
-        res = finalize(model, b.solve(model, {"solver": solver, "max_iter": 5}))
+        res = b.solve(model, {"solver": solver, "max_iter": 5})
     assert res.status is not Status.OPTIMAL
     assert "cvxpy warned: Solution may be inaccurate" in res.message, res.message
     assert res.extras["warnings"] and all("inaccurate" in w for w in res.extras["warnings"])

@@ -10,14 +10,13 @@ import pytest
 import uamopt
 from uamopt import backends, formulations, scenario
 from uamopt.errors import InputError
-from uamopt.result import Status, finalize
+from uamopt.result import Status
 
 
 def test_solve_by_name_path_or_scenario_is_the_long_way_round() -> None:
     sc = scenario.load("p4/airborne-pi3")
     model = formulations.build(sc)
-    b = backends.get("lattice", sc.family)
-    long_way = finalize(model, b.solve(model, dict(b.defaults)))
+    long_way = backends.solve(model, "lattice")
     for instance in ("p4/airborne-pi3", scenario.SHIPPED_PROBLEMS / "p4/airborne-pi3.toml", sc):
         res = uamopt.solve(instance, solver="lattice")
         assert res.status is Status.OPTIMAL

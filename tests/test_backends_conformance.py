@@ -3,7 +3,8 @@
 For each registered backend and each family in its ``families``, on the first shipped
 instance of that family: the backend's defaults pass the settings rules, the solve
 returns a :class:`~uamopt.result.Result` named after the backend, judged by the model's
-own ``evaluate`` (``finalize`` again changes nothing), with a finite point of the
+own ``evaluate`` through :func:`uamopt.backends.solve` (``finalize`` again changes
+nothing), with a finite point of the
 model's size, and it succeeds (every shipped instance is solvable). A family the
 backend does not claim is refused with an InputError.
 """
@@ -43,7 +44,7 @@ def test_backend_solves_what_it_claims(name: str, family: str) -> None:
     assert check_settings(b, dict(b.defaults)) == b.defaults
     path = _instance(family)
     model = formulations.build(scenario.load(path), source=str(path))
-    res = finalize(model, b.solve(model, dict(b.defaults)))
+    res = backends.solve(model, b)
     assert isinstance(res, Result) and isinstance(res.status, Status)
     assert res.backend == name
     x = np.asarray(res.x, dtype=float)

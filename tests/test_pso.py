@@ -86,7 +86,7 @@ class Disk:
 
 
 def test_feasibility_rules_find_the_constrained_optimum() -> None:
-    r = pso_.solve(Disk(), {"particles": 40, "iterations": 200, "seed": 0})
+    r = backends.get("pso").solve(Disk(), {"particles": 40, "iterations": 200, "seed": 0})
     assert r.max_violation <= 1e-12
     np.testing.assert_allclose(r.x, [2**-0.5, 2**-0.5], atol=2e-3)
 

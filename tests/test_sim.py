@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -123,17 +124,13 @@ def test_planner_failure_keeps_last_goal(monkeypatch) -> None:
     real = sim.planner.backend
     calls = {"n": 0}
 
-    class Flaky:
-        defaults = real.defaults
+    def flaky(model, settings):
+        calls["n"] += 1
+        if calls["n"] > 5:  # the first slot succeeds, then everything fails
+            raise RuntimeError("solver crashed")
+        return real.run(model, settings)
 
-        @staticmethod
-        def solve(model, settings):
-            calls["n"] += 1
-            if calls["n"] > 5:  # the first slot succeeds, then everything fails
-                raise RuntimeError("solver crashed")
-            return real.solve(model, settings)
-
-    sim.planner.backend = Flaky
+    sim.planner.backend = dataclasses.replace(real, run=flaky)
     log = sim.run()
     fails = log.events_of("planner_failure")
     assert fails and "solver crashed" in fails[0]["message"]

@@ -36,20 +36,19 @@ def solve(instance: Scenario | str | Path, solver: str | None = None,
     shipped instance by name (``"p4/airborne-pi3"``, :func:`uamopt.scenario.shipped`).
     ``solver``: a backend name, a profile name or a profile file (default: the family's
     default backend). ``settings`` override the backend's (or profile's) settings.
-    The result is judged by the model's own evaluation (:func:`uamopt.result.finalize`).
+    The result is judged by the model's own evaluation (:func:`uamopt.backends.solve`).
     Bad input raises :class:`~uamopt.errors.InputError`.
     """
-    from uamopt import formulations
+    from uamopt import backends, formulations
     from uamopt.backends import profiles
     from uamopt.backends.settings import check_settings
-    from uamopt.result import FEAS_TOL, finalize
 
     sc = _scenario(instance)
     model = formulations.build(sc)
     backend, base, _label = profiles.resolve(solver or formulations.default_backend(sc.family),
                                          sc.family)
     extra = check_settings(backend, settings, prefix="settings")  # names and values
-    return finalize(model, backend.solve(model, {**base, **extra}), FEAS_TOL)
+    return backends.solve(model, backend, {**base, **extra})
 
 
 def simulate(instance: Scenario | str | Path = "scenario/paper", *, progress: Any = None,

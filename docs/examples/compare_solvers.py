@@ -13,16 +13,14 @@ import time
 import matplotlib.pyplot as plt
 
 from uamopt import backends, formulations, scenario
-from uamopt.result import finalize
 
 sc = scenario.load("p4/airborne-pi12")  # a shipped instance, by name
 model = formulations.build(sc)
 
 rows = []
 for name in ("pso", "lattice", "ipopt"):
-    b = backends.get(name, sc.family)
     t0 = time.perf_counter()
-    res = finalize(model, b.solve(model, dict(b.defaults)))
+    res = backends.solve(model, name)
     rows.append((name, res.status.value, res.fun, res.max_violation, time.perf_counter() - t0))
 
 best = min(r[2] for r in rows)

@@ -14,12 +14,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from uamopt import backends, formulations, scenario
-from uamopt.result import finalize
 
 sc = scenario.load("p4/airborne-pi3")
 model = formulations.build(sc)
-backend = backends.get("lattice", sc.family)
-res = finalize(model, backend.solve(model, dict(backend.defaults)))
+res = backends.solve(model, "lattice")  # a backend or profile name; judged by the model
 
 print(f"{sc.name}: status {res.status.value}, objective {res.fun:.3e}, "
       f"max violation {res.max_violation:.1e}")

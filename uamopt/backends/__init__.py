@@ -1,63 +1,45 @@
-"""Solver backends, one adapter per solver, and a registry by name.
+"""Solver backends, one adapter per solver, a registry by name, and the one entry point.
 
-A backend is a callable ``solve(model, settings: dict) -> Result``. It declares the
-problem families it can solve. Register with :func:`register`; look up with :func:`get`.
+Adding a backend is adding one module ``NAME_.py`` here that registers a
+:class:`~uamopt.backends.registry.Backend` (docs/extending.md). :func:`solve` is the way
+to solve: a backend or profile name, a profile file, a loaded profile or a registry
+entry, settings over the defaults, and the point judged by the model's own ``evaluate``
+exactly once (:meth:`Backend.solve <uamopt.backends.registry.Backend.solve>`).
 """
 
 from __future__ import annotations
 
-import pkgutil
-from collections.abc import Callable
-from dataclasses import dataclass
-from importlib import import_module
+from collections.abc import Mapping
 from typing import Any
 
-from uamopt.errors import InputError
+from uamopt.backends.registry import (
+    SEVERITY,
+    Backend,
+    SolveFn,
+    StatusMap,
+    get,
+    known_settings,
+    names,
+    register,
+    worst,
+)
 from uamopt.result import Result
 
-SolveFn = Callable[[Any, dict[str, Any]], Result]
+__all__ = ["SEVERITY", "Backend", "SolveFn", "StatusMap", "get", "known_settings", "names",
+           "register", "solve", "worst"]
 
 
-@dataclass(frozen=True)
-class Backend:
-    name: str
-    families: tuple[str, ...]
-    solve: SolveFn
-    defaults: dict[str, Any]
-    description: str = ""
+def solve(model: Any, solver: Any, settings: Mapping[str, Any] | None = None) -> Result:
+    """Solve ``model`` and judge the point by the model's own ``evaluate``, once.
 
+    ``solver``: a :class:`Backend` (no look-up: the hot path of the QP policy), a backend
+    or profile name, a profile file, or a :class:`~uamopt.backends.profiles.Profile` (a
+    name or a profile must fit ``model.family``); ``settings`` override the backend's
+    defaults and the profile's. Returns ``finalize(model, raw, backend.feas_tol)``.
+    """
+    if isinstance(solver, Backend):
+        return solver.solve(model, settings)
+    from uamopt.backends import profiles
 
-_REGISTRY: dict[str, Backend] = {}
-# Every module of this package whose name ends in "_" registers one backend on import
-# (adding a backend is adding such a file). Imported lazily, so that `uamopt --help`
-# does not pay for CasADi and CVXPY.
-_MODULES = tuple(m.name for m in pkgutil.iter_modules(__path__) if m.name.endswith("_"))
-
-
-def register(backend: Backend) -> Backend:
-    _REGISTRY[backend.name] = backend
-    return backend
-
-
-def _load_all() -> None:
-    for mod in _MODULES:
-        import_module(f"uamopt.backends.{mod}")
-
-
-def names() -> list[str]:
-    _load_all()
-    return sorted(_REGISTRY)
-
-
-def get(name: str, family: str | None = None) -> Backend:
-    """The backend called ``name``; an unknown name is an error listing the known ones."""
-    _load_all()
-    if name not in _REGISTRY:
-        raise InputError(f"unknown solver {name!r}; known: {', '.join(sorted(_REGISTRY))}",
-                         field="--solver")
-    b = _REGISTRY[name]
-    if family is not None and family not in b.families:
-        raise InputError(
-            f"solver {name!r} does not solve {family!r} problems (it solves: "
-            f"{', '.join(b.families)})", field="--solver")
-    return b
+    b, base, _label = profiles.resolve(solver, model.family)
+    return b.solve(model, {**base, **(settings or {})})

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from uamopt.backends import Backend, register
+from uamopt.backends.registry import Backend, register
 from uamopt.errors import InputError
-from uamopt.result import Result, Status, finalize
+from uamopt.result import Result, Status
 
 DEFAULTS: dict[str, Any] = {"solver": "CLARABEL"}
 # Settings besides `solver` go to the chosen solver by its own names, only those on
@@ -26,21 +26,24 @@ DEFAULTS: dict[str, Any] = {"solver": "CLARABEL"}
 BIG = 1e7
 
 
-def map_status(status: str | None) -> Status:
-    """CVXPY status string onto :class:`Status`."""
-    import cvxpy as cp
+# CVXPY's status strings (cvxpy.OPTIMAL, ...) -> Status; None or anything else is ERROR
+STATUS_MAP: dict[str, Status] = {
+    "optimal": Status.OPTIMAL,
+    "optimal_inaccurate": Status.FEASIBLE,
+    "infeasible": Status.INFEASIBLE,
+    "infeasible_inaccurate": Status.INFEASIBLE,
+    "unbounded": Status.UNBOUNDED,
+    "unbounded_inaccurate": Status.UNBOUNDED,
+    "user_limit": Status.ITERATION_LIMIT,
+    "solver_error": Status.ERROR,
+}
 
-    table = {
-        cp.OPTIMAL: Status.OPTIMAL,
-        cp.OPTIMAL_INACCURATE: Status.FEASIBLE,
-        cp.INFEASIBLE: Status.INFEASIBLE,
-        cp.INFEASIBLE_INACCURATE: Status.INFEASIBLE,
-        cp.UNBOUNDED: Status.UNBOUNDED,
-        cp.UNBOUNDED_INACCURATE: Status.UNBOUNDED,
-        cp.USER_LIMIT: Status.ITERATION_LIMIT,
-        cp.SOLVER_ERROR: Status.ERROR,
-    }
-    return Status.ERROR if status is None else table.get(status, Status.ERROR)
+
+def _options(settings: Any) -> dict[str, Any]:
+    """{option: type} a profile may pass to the chosen CVXPY solver (the allow-list)."""
+    from uamopt.backends.settings import CVXPY_OPTIONS
+
+    return CVXPY_OPTIONS.get(str(settings.get("solver", DEFAULTS["solver"])).upper(), {})
 
 
 class _Generic:
@@ -71,7 +74,8 @@ class _Generic:
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
-    """Solve the model's QP through CVXPY; the compiled problem is cached on the model."""
+    """Solve the model's QP through CVXPY; the compiled problem is cached on the model
+    (raw result)."""
     import cvxpy as cp
 
     from uamopt.backends.settings import check_settings
@@ -96,7 +100,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         warnings.simplefilter("always")
         try:
             form.problem.solve(solver=solver_name, **s)
-            status = map_status(form.problem.status)
+            status = _BACKEND.status_of(form.problem.status)
         except cp.error.SolverError as exc:
             status, msg = Status.ERROR, f"cvxpy: {exc}"
         else:
@@ -117,13 +121,15 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
                     if stats else 0.0,
                     compile_time_s=float(form.problem.compilation_time or 0.0)),
     )
-    return finalize(model, result, feas_tol=1e-5)
+    return result
 
 
 _BACKEND = register(Backend(
     name="cvxpy",
     families=("cpf_qp",),
-    solve=solve,
+    run=solve,
     defaults=DEFAULTS,
     description="CVXPY (DPP Parameters) with CLARABEL or OSQP; cross-check of osqp",
+    passthrough=_options,
+    status_map=STATUS_MAP,
 ))

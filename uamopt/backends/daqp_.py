@@ -29,7 +29,7 @@ steps, so the buckets are one sort. Only the aircraft that fail get ``f, lo, up`
 The slacks have no curvature, so ``H`` is only positive semidefinite: DAQP's automatic
 proximal regularisation handles it, and the KKT matrices are regular at every optimum
 whose active rows are independent. The result is expanded back to the full-space ``x``
-and judged by the model's own ``evaluate`` (:func:`uamopt.result.finalize`).
+and judged by the model's own ``evaluate`` (:func:`uamopt.backends.solve`).
 docs/cpf-qp.md (Condensed form and DAQP) compares DAQP with proxsuite and the others.
 """
 
@@ -41,10 +41,10 @@ from typing import Any
 
 import numpy as np
 
-from uamopt.backends import Backend, register
+from uamopt.backends.registry import Backend, register, worst
 from uamopt.blas import blas_threads
 from uamopt.errors import InputError
-from uamopt.result import Result, Status, finalize
+from uamopt.result import Result, Status
 
 __all__ = ["solve", "DEFAULTS"]
 
@@ -60,11 +60,10 @@ DEFAULTS: dict[str, Any] = {
 _BIG = 1e30  # DAQP's infinity
 
 # DAQP exit flags (docs: parameters) -> Status
-_EXIT = {1: Status.OPTIMAL, 2: Status.OPTIMAL, -1: Status.INFEASIBLE, -2: Status.NUMERICAL_ERROR,
-         -3: Status.UNBOUNDED, -4: Status.ITERATION_LIMIT, -5: Status.NUMERICAL_ERROR,
-         -6: Status.NUMERICAL_ERROR, -7: Status.TIME_LIMIT, -8: Status.ERROR}
-_SEVERITY = [Status.ERROR, Status.NUMERICAL_ERROR, Status.INFEASIBLE, Status.UNBOUNDED,
-             Status.TIME_LIMIT, Status.ITERATION_LIMIT, Status.FEASIBLE, Status.OPTIMAL]
+STATUS_MAP: dict[int, Status] = {
+    1: Status.OPTIMAL, 2: Status.OPTIMAL, -1: Status.INFEASIBLE, -2: Status.NUMERICAL_ERROR,
+    -3: Status.UNBOUNDED, -4: Status.ITERATION_LIMIT, -5: Status.NUMERICAL_ERROR,
+    -6: Status.NUMERICAL_ERROR, -7: Status.TIME_LIMIT, -8: Status.ERROR}
 
 
 @dataclass
@@ -392,7 +391,7 @@ class _Solver:
         self.c.daqp_iter += int(info["iterations"])
         lam = np.asarray(info["lam"], dtype=float)
         w_new = np.sign(lam).astype(np.int8)
-        st = _EXIT.get(int(flag), Status.ERROR)
+        st = STATUS_MAP.get(int(flag), Status.ERROR)
         x = np.asarray(x, dtype=float)
         if st.success and not self._kkt_holds(pat, x, lam, f, lo, up):
             # DAQP stops at its own (scaled) tolerance; polish: the exact KKT point of its
@@ -422,7 +421,7 @@ def _state(model: Any, inputs_model: bool) -> _State:
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
-    """Solve the batched CPF QP aircraft by aircraft on its condensed form.
+    """Solve the batched CPF QP aircraft by aircraft on its condensed form (raw result).
 
     A full-space :class:`~uamopt.formulations.cpf_qp.CpfQp` is condensed from its
     ``q, l, u`` and the answer expanded back to its ``x``; a
@@ -452,7 +451,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
             inputs = {gi: sol.group(g) for gi, g in enumerate(groups)}
             x = st.cond.expand(inputs)
             n_patterns = len(groups)
-    status = min(sol.status + [Status.OPTIMAL], key=_SEVERITY.index)
+    status = worst(sol.status)
     c = sol.c
     result = Result(
         x=x, fun=float("nan"), status=status, nit=c.daqp_iter,
@@ -462,15 +461,15 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         extras=dict(n_warm=c.kkt, n_seeded=c.seeded, n_daqp=c.daqp, n_unverified=c.unverified,
                     n_kkt_built=c.kkt_built, n_patterns=n_patterns),
     )
-    with blas_threads(int(s["blas_threads"])):
-        return finalize(model, result)
+    return result
 
 
 register(Backend(
     name="daqp",
     families=("cpf_qp",),
-    solve=solve,
+    run=solve,
     defaults=DEFAULTS,
     description="condensed per-aircraft CPF QP: cached working sets batched per pattern, "
                 "DAQP (dual active set) where the working set changes",
+    status_map=STATUS_MAP,
 ))

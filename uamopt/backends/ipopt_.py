@@ -25,8 +25,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from uamopt.backends import Backend, register
-from uamopt.result import Result, Status, finalize
+from uamopt.backends.registry import Backend, register
+from uamopt.result import Result, Status
 
 DEFAULTS: dict[str, Any] = {
     "max_iter": 3000,
@@ -92,7 +92,8 @@ def _solver(model: Any, opts: dict[str, Any]) -> tuple[Any, float]:
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
-    """Solve ``model.casadi_nlp()`` with IPOPT; see module docstring for settings."""
+    """Solve ``model.casadi_nlp()`` with IPOPT (raw result); see module docstring for
+    settings."""
     settings = dict(settings or {})
     runtime = {k: settings.pop(k) for k in _RUNTIME if k in settings}
     opts = {**DEFAULTS, **settings}
@@ -112,7 +113,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         res = Result(x=x, fun=np.nan, status=Status.INFEASIBLE, backend="ipopt",
                      settings=shown, message="contradictory bounds (lower > upper)",
                      extras={"return_status": "Contradictory_Bounds", "build_time_s": build_s})
-        return finalize(model, res)
+        return res
     args: dict[str, Any] = {"x0": np.clip(x0, lbx, ubx), "lbx": lbx, "ubx": ubx,
                             "lbg": lbg, "ubg": ubg}
     if "p" in nlp:
@@ -128,10 +129,10 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         res = Result(x=post(args["x0"]), fun=np.nan, status=Status.ERROR, backend="ipopt",
                      settings=shown, solve_time_s=time.perf_counter() - t0,
                      message=f"CasADi error: {' '.join(str(exc).split())[:200]}")
-        return finalize(model, res)
+        return res
     elapsed = time.perf_counter() - t0
     rs = str(stats.get("return_status", "unknown"))
-    status = STATUS_MAP.get(rs, Status.ERROR)
+    status = BACKEND.status_of(rs)
     x = post(np.asarray(sol["x"], dtype=float).ravel())
     extras: dict[str, Any] = {
         "return_status": rs,
@@ -143,13 +144,14 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     res = Result(x=x, fun=float(sol["f"]), status=status, nit=int(stats.get("iter_count", 0)),
                  solve_time_s=elapsed, backend="ipopt", settings=shown,
                  message=f"IPOPT: {rs}", extras=extras)
-    return finalize(model, res)
+    return res
 
 
-register(Backend(
+BACKEND = register(Backend(
     name="ipopt",
     families=("p1", "p2", "p3", "p4"),
-    solve=solve,
+    run=solve,
     defaults=dict(DEFAULTS),
     description="IPOPT interior point (CasADi nlpsol), local NLP solver",
+    status_map=STATUS_MAP,
 ))

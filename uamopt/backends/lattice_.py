@@ -42,10 +42,9 @@ from typing import Any
 
 import numpy as np
 
-from uamopt.backends import Backend, register
-from uamopt.errors import InputError
+from uamopt.backends.registry import Backend, known_settings, register
 from uamopt.io import mbps
-from uamopt.result import Result, Status, finalize
+from uamopt.result import Result, Status
 
 DEFAULTS: dict[str, Any] = {
     "tie_rtol": 1e-3,  # capacities of different targets within this relative gap tie
@@ -187,12 +186,8 @@ def _closest_on_level_1(model: Any, t: float, lo: np.ndarray, hi: np.ndarray,
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
-    """Exact P4 (needs a :class:`~uamopt.formulations.p4.P4Model`)."""
-    s = {**DEFAULTS, **(settings or {})}
-    unknown = sorted(set(s) - set(DEFAULTS))
-    if unknown:
-        raise InputError(f"unknown setting (known: {', '.join(sorted(DEFAULTS))})",
-                         field=f"settings.{unknown[0]}")
+    """Exact P4 (needs a :class:`~uamopt.formulations.p4.P4Model`); raw result."""
+    s = known_settings(DEFAULTS, settings)
     t0 = time.perf_counter()
     lo, hi = model.feasible_box()
     if lo[0] > hi[0] or lo[1] > hi[1]:
@@ -201,7 +196,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
                      solve_time_s=time.perf_counter() - t0,
                      message="P4 infeasible: no forward move within reach and airspace",
                      extras={"certificate": "empty feasible box"})
-        return finalize(model, res)
+        return res
     jj = model.j_of(np.array([lo[0], hi[0]]), np.array([hi[1], lo[1]]))
     j_min, j_max = float(jj[0]), float(jj[1])
     xi = model.xi
@@ -238,13 +233,13 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     res = Result(x=x, fun=0.0, status=Status.OPTIMAL, nit=0,
                  solve_time_s=time.perf_counter() - t0, backend="lattice", settings=s,
                  message=f"lattice: {cert}", extras=extras)
-    return finalize(model, res)
+    return res
 
 
 register(Backend(
     name="lattice",
     families=("p4",),
-    solve=solve,
+    run=solve,
     defaults=dict(DEFAULTS),
     description="exact P4: lattice J = k xi (closed form on the level curves), "
                 "continuity tie-break (certified)",

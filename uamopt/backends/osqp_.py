@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from uamopt.backends import Backend, register
+from uamopt.backends.registry import Backend, register
 from uamopt.errors import InputError
-from uamopt.result import Result, Status, finalize
+from uamopt.result import Result, Status
 
 # Polishing with a small regularisation (delta) and a few refinement steps makes the
 # returned point the exact solution of the active-set KKT system: the CPF QP's
@@ -35,14 +35,14 @@ DEFAULTS: dict[str, Any] = {
     "verbose": False,
 }
 
-# Every other OSQP setting is accepted by its OSQP name (read by uamopt.backends.profiles).
+# Every other OSQP setting is accepted by its OSQP name (the registry entry lists them).
 EXTRA_SETTINGS = frozenset({
     "rho", "sigma", "alpha", "scaling", "adaptive_rho", "adaptive_rho_interval",
     "adaptive_rho_tolerance", "adaptive_rho_fraction", "check_termination",
     "scaled_termination", "time_limit", "linsys_solver", "check_dualgap"})
 
-# OSQP status_val -> Status (osqp.SolverStatus names)
-_STATUS = {
+# OSQP status (osqp.SolverStatus names) -> Status
+STATUS_MAP: dict[str, Status] = {
     "OSQP_SOLVED": Status.OPTIMAL,
     "OSQP_SOLVED_INACCURATE": Status.FEASIBLE,
     "OSQP_MAX_ITER_REACHED": Status.ITERATION_LIMIT,
@@ -63,7 +63,7 @@ def map_status(status_val: int) -> Status:
         name = osqp.SolverStatus(status_val).name
     except ValueError:
         return Status.ERROR
-    return _STATUS.get(name, Status.ERROR)
+    return BACKEND.status_of(name)
 
 
 def full_settings(settings: dict[str, Any] | None) -> dict[str, Any]:
@@ -99,14 +99,9 @@ def finite_or_error(x: np.ndarray, status: Status) -> tuple[np.ndarray, Status]:
     return x, status
 
 
-def feas_tol_of(s: dict[str, Any]) -> float:
-    """OSQP meets eps_abs in the (scaled) residual, not exactly: feasibility is judged
-    at a tolerance that the requested accuracy can meet."""
-    return max(1e-6, 10.0 * float(s.get("eps_abs", 1e-3)))
-
-
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
-    """Solve ``model.qp()`` with OSQP; reuse the cached solver if the model was seen."""
+    """Solve ``model.qp()`` with OSQP; reuse the cached solver if the model was seen
+    (raw result)."""
     if not hasattr(model, "qp"):
         raise InputError(f"the osqp backend needs a QP model (family {model.family!r} has none)",
                          field="--solver")
@@ -139,13 +134,15 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
                     polish_status=int(info.status_polish), prim_res=float(info.prim_res),
                     dual_res=float(info.dual_res), y=np.asarray(res.y)),
     )
-    return finalize(model, result, feas_tol=feas_tol_of(s))
+    return result
 
 
-register(Backend(
+BACKEND = register(Backend(
     name="osqp",
     families=("cpf_qp",),
-    solve=solve,
+    run=solve,
     defaults=DEFAULTS,
     description="OSQP (ADMM) QP solver, setup once per model, update vectors, warm start",
+    extra_settings=EXTRA_SETTINGS,
+    status_map=STATUS_MAP,
 ))

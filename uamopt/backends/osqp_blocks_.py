@@ -13,30 +13,25 @@ own iterations and the cost per step is linear in M. The blocks come from the mo
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from uamopt.backends import Backend, register
 from uamopt.backends.osqp_ import (
-    DEFAULTS,
-    EXTRA_SETTINGS,
-    feas_tol_of,
+    BACKEND,
     finite_or_error,
     full_settings,
     map_status,
     settings_key,
     setup_solver,
 )
+from uamopt.backends.registry import register, worst
 from uamopt.errors import InputError
-from uamopt.result import Result, Status, finalize
+from uamopt.result import Result, Status
 
-__all__ = ["solve", "EXTRA_SETTINGS"]
-
-# Worst outcome first: the batch's status is the worst of its blocks'.
-_SEVERITY = [Status.ERROR, Status.NUMERICAL_ERROR, Status.INFEASIBLE, Status.UNBOUNDED,
-             Status.TIME_LIMIT, Status.ITERATION_LIMIT, Status.FEASIBLE, Status.OPTIMAL]
+__all__ = ["solve"]
 
 
 def _n_blocks(model: Any) -> int:
@@ -49,7 +44,8 @@ def _n_blocks(model: Any) -> int:
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
-    """Solve each aircraft's block with its own cached OSQP object; assemble x."""
+    """Solve each aircraft's block with its own cached OSQP object; assemble x (raw
+    result; its status is the worst of its blocks')."""
     if not hasattr(model, "block_matrices"):
         raise InputError(f"the osqp-blocks backend needs a block-diagonal QP model (family {model.family!r})",
                          field="--solver")
@@ -83,20 +79,17 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         x[i * nb:(i + 1) * nb] = xi
         iters[i] = res.info.iter
         statuses.append(map_status(int(res.info.status_val)))
-    x, status = finite_or_error(x, min(statuses, key=_SEVERITY.index))
+    x, status = finite_or_error(x, worst(statuses))
     result = Result(
         x=x, fun=float("nan"), status=status, nit=int(iters.max(initial=0)),
         solve_time_s=time.perf_counter() - t0, backend="osqp-blocks", settings=s,
         message=f"osqp-blocks: {sum(st.success for st in statuses)}/{m} blocks solved",
         extras=dict(block_iter=iters, block_status=[st.value for st in statuses]),
     )
-    return finalize(model, result, feas_tol=feas_tol_of(s))
+    return result
 
 
-register(Backend(
-    name="osqp-blocks",
-    families=("cpf_qp",),
-    solve=solve,
-    defaults=DEFAULTS,
-    description="OSQP per aircraft block (batched CPF QP split exactly), linear in M",
-))
+# osqp's settings and statuses, its own adapter
+register(replace(BACKEND, name="osqp-blocks", run=solve,
+                 description="OSQP per aircraft block (batched CPF QP split exactly), "
+                             "linear in M"))

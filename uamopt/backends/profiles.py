@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from uamopt import backends
 from uamopt._toml import read_toml, require_schema
+from uamopt.backends import registry
 from uamopt.backends.settings import check_settings
 from uamopt.errors import InputError
 
@@ -64,11 +64,11 @@ def from_mapping(data: dict[str, Any], *, source: str = "<mapping>",
             raise InputError(f"unknown key (known: {', '.join(_KEYS)})", file=source, field=key)
     if "backend" not in data or not isinstance(data["backend"], str):
         raise InputError("required: the backend name", file=source, field="backend")
-    known = backends.names()
+    known = registry.names()
     if data["backend"] not in known:
         raise InputError(f"unknown backend {data['backend']!r}; known: {', '.join(known)}",
                          file=source, field="backend")
-    b = backends.get(data["backend"])
+    b = registry.get(data["backend"])
     fams = data.get("families", list(b.families))
     if not isinstance(fams, list) or not all(isinstance(f, str) for f in fams) or not fams:
         raise InputError("expected a non-empty list of family names", file=source,
@@ -107,14 +107,19 @@ def available() -> list[str]:
     return sorted({p.stem for d in search_dirs() for p in d.glob("*.toml")})
 
 
-def resolve(spec: str, family: str) -> tuple[backends.Backend, dict[str, Any], str]:
-    """(backend, settings, label) for a ``--solver`` value and a problem family.
+def resolve(spec: str | Path | Profile, family: str
+            ) -> tuple[registry.Backend, dict[str, Any], str]:
+    """(backend, settings, label) for a ``--solver`` value (or a loaded profile) and a
+    problem family.
 
     Backend names win over profile names; a profile name or file must fit ``family``.
     """
-    known = backends.names()
+    if isinstance(spec, Profile):
+        return _of_profile(spec, family)
+    spec = str(spec)
+    known = registry.names()
     if spec in known:
-        b = backends.get(spec, family)
+        b = registry.get(spec, family)
         return b, dict(b.defaults), spec
     path = Path(spec)
     if not (spec.endswith(".toml") or path.is_file()):
@@ -126,7 +131,10 @@ def resolve(spec: str, family: str) -> tuple[backends.Backend, dict[str, Any], s
             raise InputError(f"unknown solver {spec!r}; known backends: {', '.join(known)}; "
                              f"profiles: {', '.join(available()) or '(none)'}",
                              field="--solver")
-    prof = load(path)
+    return _of_profile(load(path), family)
+
+
+def _of_profile(prof: Profile, family: str) -> tuple[registry.Backend, dict[str, Any], str]:
     prof.check_family(family)
-    b = backends.get(prof.backend, family)
+    b = registry.get(prof.backend, family)
     return b, {**b.defaults, **prof.settings}, prof.name

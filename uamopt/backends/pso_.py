@@ -26,9 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from uamopt.backends import Backend, register
-from uamopt.errors import InputError
-from uamopt.result import Result, Status, finalize
+from uamopt.backends.registry import Backend, known_settings, register
+from uamopt.result import Result, Status
 
 DEFAULTS: dict[str, Any] = {
     "particles": 30,
@@ -164,12 +163,9 @@ def minimize(evaluate_batch, lower, upper, settings: dict[str, Any] | None = Non
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
-    """PSO on ``model`` (needs lower, upper, evaluate_batch or evaluate; x0 optional)."""
-    s = {**DEFAULTS, **(settings or {})}
-    unknown = sorted(set(s) - set(DEFAULTS))
-    if unknown:
-        raise InputError(f"unknown setting (known: {', '.join(sorted(DEFAULTS))})",
-                         field=f"settings.{unknown[0]}")
+    """PSO on ``model`` (needs lower, upper, evaluate_batch or evaluate; x0 optional);
+    raw result."""
+    s = known_settings(DEFAULTS, settings)
     t0 = time.perf_counter()
     out = minimize(_batch(model), model.lower, model.upper, s, getattr(model, "x0", None))
     elapsed = time.perf_counter() - t0
@@ -182,13 +178,13 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
                  extras={"history": out["history"],
                          "history_violation": out["history_violation"],
                          "nfev": out["nfev"]})
-    return finalize(model, res)
+    return res
 
 
 register(Backend(
     name="pso",
     families=("p1", "p4"),
-    solve=solve,
+    run=solve,
     defaults=dict(DEFAULTS),
     description="particle swarm (paper Alg. 1), seeded, Deb's feasibility rules",
 ))

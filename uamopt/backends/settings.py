@@ -1,8 +1,9 @@
 """Type and range of every solver setting, checked when a profile or a study is loaded.
 
-A setting is accepted only by name: the backend's ``defaults``, the names its module
-declares in ``EXTRA_SETTINGS``, and for ``cvxpy`` an allow-list per CVXPY solver (no
-pass-through: a data file must not reach options such as SCS's
+A setting is accepted only by name: the backend's ``defaults``, the names its registry
+entry lists in ``extra_settings``, and the options its ``passthrough`` allows for the
+chosen solver (``cvxpy``: an allow-list per CVXPY solver, no blanket pass-through: a
+data file must not reach options such as SCS's
 ``write_data_filename`` that name paths). Each value is validated with the number
 rules of instance files (:mod:`uamopt.scenario`: finite, strictly typed); a setting
 with no rule below is typed by its default (a float default takes any finite real, an
@@ -13,7 +14,6 @@ from __future__ import annotations
 
 import ctypes.util
 import functools
-import sys
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, StrictBool, StrictStr
@@ -124,22 +124,15 @@ def _by_default(default: Any) -> Any:
     return Any
 
 
-def _module_extras(backend: Any) -> frozenset[str]:
-    mod = sys.modules.get(getattr(backend.solve, "__module__", ""), None)
-    return frozenset(getattr(mod, "EXTRA_SETTINGS", ()))
-
-
 def accepted(backend: Any, settings: dict[str, Any] | None = None) -> dict[str, Any]:
     """{name: type} of every setting ``backend`` accepts (cvxpy: for the chosen solver)."""
     rules = RULES.get(backend.name, {})
-    names = set(backend.defaults) | set(_module_extras(backend)) | set(rules)
+    names = set(backend.defaults) | set(backend.extra_settings) | set(rules)
     out = {n: rules.get(n, _by_default(backend.defaults.get(n))) for n in sorted(names)}
     if backend.name == "ipopt":
         out["linear_solver"] = Literal[ipopt_linear_solvers()]
-    if backend.name == "cvxpy":
-
-        solver = (settings or {}).get("solver", backend.defaults.get("solver", ""))
-        out.update(CVXPY_OPTIONS.get(str(solver).upper(), {}))
+    if backend.passthrough is not None:
+        out.update(backend.passthrough(settings or {}))
     return out
 
 

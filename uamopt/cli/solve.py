@@ -2,7 +2,7 @@
 
 Both load the instance (:func:`uamopt.scenario.load`), build its model once
 (:func:`uamopt.formulations.build`) and judge every result by the model's own
-``evaluate`` (:func:`uamopt.result.finalize`).
+``evaluate``, once (:func:`uamopt.backends.solve`).
 
 Exit status: 0 every solve succeeded (status optimal or feasible); 1 a solver ran
 but did not succeed (infeasible, iteration limit, ...: the status is reported, not a
@@ -23,14 +23,14 @@ from typing import Any
 
 import numpy as np
 
-from uamopt import formulations
+from uamopt import backends, formulations
 from uamopt import scenario as scenario_mod
 from uamopt.backends import profiles
 from uamopt.cli.common import EXIT_FAILED, EXIT_OK
 from uamopt.errors import InputError
 from uamopt.io import stdout_to_stderr
 from uamopt.progress import progress_bar
-from uamopt.result import FEAS_TOL, Result, finalize
+from uamopt.result import FEAS_TOL, Result
 
 
 def _jsonable(v: Any) -> Any:
@@ -63,7 +63,7 @@ def _load(file: str | Path) -> tuple[Any, Any]:
 def run(model: Any, spec: str) -> tuple[str, Result]:
     """Solve ``model`` with a ``--solver`` spec; (label, finalized result)."""
     backend, settings, label = profiles.resolve(spec, model.family)
-    return label, finalize(model, backend.solve(model, settings), FEAS_TOL)
+    return label, backends.solve(model, backend, settings)
 
 
 def _fmt(v: Any) -> str:
@@ -117,7 +117,7 @@ def compare_many(file: str | Path, solvers: list[str], repeat: int = 1,
             for _ in range(repeat):
                 bar.update(description=f"compare on {sc.name}: {label}")
                 with stdout_to_stderr():  # solver logs never mix with the table / JSON
-                    res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
+                    res = backends.solve(model, backend, settings)
                 times.append(res.solve_time_s)
                 bar.advance()
             assert res is not None

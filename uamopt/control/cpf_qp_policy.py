@@ -108,12 +108,13 @@ class CpfQpPolicy:
 
     def __call__(self, st, fields: FieldEval | None = None) -> FloatA:
         """First-step accelerations ``[N, 2]`` [m/s^2] of the aircraft flying in a layer."""
+        from uamopt import backends
         from uamopt.blas import blas_threads
 
         with blas_threads(1):  # its one BLAS call is a 13 N-long dot product (uamopt.blas)
             self.model.update(self._batch(st))
         try:
-            res = self.backend.solve(self.model, self.settings)
+            res = backends.solve(self.model, self.backend, self.settings)
             # The toolkit's finalize() demotes a point whose violation exceeds 1e-6 to
             # "infeasible"; at the policy's tolerance (1e-4) that is normal, so the point is
             # judged by its own violation. limit_acceleration() clips what is applied anyway.

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from uamopt import backends
 from uamopt.errors import InputError
 from uamopt.fleet import SimState
 from uamopt.params import channel_params_from, interferer_from
@@ -57,8 +58,6 @@ NO_PLANNER = "none"  # assignment and rates only, no P4 goals
 
 def planners() -> list[str]:
     """The ``--planner`` choices: every backend that solves P4, then ``none``."""
-    from uamopt import backends
-
     return [n for n in backends.names() if "p4" in backends.get(n).families] + [NO_PLANNER]
 
 
@@ -104,8 +103,6 @@ class Planner:
             self.backend = None
             self.settings: dict[str, Any] = {}
         else:
-            from uamopt import backends
-
             self.backend = backends.get(backend, "p4")
             self.settings = dict(self.backend.defaults)
             self.settings.update(settings or {})
@@ -217,7 +214,7 @@ class Planner:
                                 ris_layer=self.low, ac_layer=self.high,
                                 ris_vel=None if fixed else st.vel[i], ac_vel=st.vel[k],
                                 continuation=cont)
-                res = self.backend.solve(model, settings)
+                res = backends.solve(model, self.backend, settings)
                 ok = bool(res.success) and np.all(np.isfinite(res.x))
                 status = res.status.value
                 msg = res.message

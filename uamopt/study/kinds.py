@@ -54,14 +54,13 @@ def record(case: Case, out: dict[str, Any]) -> dict[str, Any]:
 
 def _solve(sc: Any, case: Case) -> dict[str, Any]:
     from uamopt import backends, formulations
-    from uamopt.result import finalize
 
     model = formulations.build(sc, source=case.instance)
     b = backends.get(case.backend, sc.family)
     settings = {**b.defaults, **case.settings}
     if "seed" in b.defaults:  # only backends that take a seed get one
         settings["seed"] = case.seed
-    res = finalize(model, b.solve(model, settings))  # judged by the model, not the backend
+    res = backends.solve(model, b, settings)  # judged by the model, not the backend
     d = res.to_dict()
     metrics = {k: v for k, v in res.extras.items()
                if isinstance(v, (int, float, bool)) and not k.endswith("_s")}

@@ -15,7 +15,7 @@ Large time scale (every ``chi`` steps, kind ``"p4"``)
     chi dt_s``, ``x_max_m`` = airspace end; checked against the model the planner really
     solved). Each listed backend solves a *fresh* model of that instance (no cache
     shared between backends), through the path of ``uamopt solve``:
-    ``profiles.resolve`` then ``finalize(model, backend.solve(model, settings), 1e-6)``.
+    ``profiles.resolve`` then :func:`uamopt.backends.solve` (judged at 1e-6).
     Objective and violation are the model's own ``evaluate``; ``capacity_mbps`` is
     ``model.report(x)["capacity_mbps"]`` (phases quantised to the scenario's resolution);
     ``solve_time_s`` is the wall clock of the backend call (for IPOPT it includes
@@ -103,7 +103,6 @@ SUMMARY_COLUMNS: tuple[str, ...] = (
 
 SHIFT_FRACTION = 0.01  # shift of the geometric mean: 1 % of the slot's deadline
 BEST_TOL = 1e-9  # |f - f_best| <= BEST_TOL (1 + |f_best|) counts as "at the best"
-FEAS_TOL = 1e-6  # as uamopt.cli.solve / uamopt.result.finalize
 MATRIX_QP_BACKENDS = ("osqp",)  # backends that read CpfQp.qp() (P, q, A, l, u)
 
 
@@ -303,11 +302,11 @@ class _Recorder:
         if pl.backend is not None:
             inner = pl.backend
 
-            def solve(model: Any, settings: dict[str, Any]) -> Any:
+            def run(model: Any, settings: dict[str, Any]) -> Any:
                 self._solved.append(model)
-                return inner.solve(model, settings)
+                return inner.run(model, settings)
 
-            pl.backend = dataclasses.replace(inner, solve=solve)
+            pl.backend = dataclasses.replace(inner, run=run)
         self._policy = sim.policy
         sim.policy = self._policy_hook
         # the QP policy's input construction (neighbours, consensus, goals), reused so
@@ -349,7 +348,7 @@ class _Recorder:
         return out
 
     def _solve_p4(self, inst: P4Instance, planner_models: dict) -> None:
-        from uamopt.result import finalize
+        from uamopt import backends
 
         deadline = self.chi * self.dt  # a plan is due every slot
         for label, backend, settings in self.p4_backends:
@@ -364,7 +363,7 @@ class _Recorder:
                                    "(uamopt/control/planner.py changed its P4 call?)")
             t0 = time.perf_counter()
             try:
-                res = finalize(model, backend.solve(model, dict(settings)), FEAS_TOL)
+                res = backends.solve(model, backend, settings)
                 wall = time.perf_counter() - t0
                 status, ok = res.status.value, bool(res.success)
                 fun, viol = float(res.fun), float(res.max_violation)
@@ -400,6 +399,7 @@ class _Recorder:
         return a_driver
 
     def _compare_cpf(self, st: Any) -> None:
+        from uamopt import backends
         from uamopt.control.cpf_gradient import evaluate_fields, limit_acceleration
         from uamopt.params import d_safe_of
 
@@ -416,7 +416,7 @@ class _Recorder:
         # the QP action: the QP's own solution
         m_free.update(batch)
         t0 = time.perf_counter()
-        res = self.qp_backend.solve(m_free, dict(self.qp_settings))
+        res = backends.solve(m_free, self.qp_backend, self.qp_settings)
         tq = time.perf_counter() - t0
         fq, vq = m_free.evaluate(res.x)
         self.rows.append(dict(common, backend="qp", status=res.status.value,
@@ -436,7 +436,7 @@ class _Recorder:
         a_in = scale_into_accel_set(m_fix, a[idx])
         m_fix.update(batch)
         fix_first_accelerations(m_fix, a_in)
-        resf = self.qp_backend.solve(m_fix, dict(self.qp_settings))
+        resf = backends.solve(m_fix, self.qp_backend, self.qp_settings)
         fg, vg = m_fix.evaluate(resf.x)
         err = float(np.max(np.abs(m_fix.first_accelerations(resf.x) - a_in)))
         # the fixed QP is feasible by construction: the score is valid when the solve
