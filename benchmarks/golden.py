@@ -66,11 +66,17 @@ WALL_KEYS = frozenset({
 # ...and every key or column named *_time_s (solve, build, compile, setup, OSQP times)
 WALL_SUFFIX = "_time_s"
 # wall-clock numbers inside printed text
-WALL_TEXT = (re.compile(r"claims hold \(\d+ s\)"),)
+WALL_TEXT = (re.compile(r"claims hold \(\d+ s\)"), re.compile(r"\(\d+(?:\.\d+)? s wall\)"))
 RESULT_EXT = {".json", ".jsonl", ".csv", ".txt", ".toml"}
 NOTE_EXT = {".png", ".gif", ".md", ".svg"}
 # files that hold only wall-clock measurements (uamopt.io.split_timings writes them)
 WALL_FILES = frozenset({"timings.json"})
+# files that hold a process id (a study's lock), not a result
+PROCESS_FILES = frozenset({".uamopt.lock"})
+# an output folder's manifest.json lists the size and hash of every file in it: each
+# result file is compared on its own (its timings and absolute paths stripped), so those
+# two are derived, not results
+MANIFEST_KEYS = frozenset({"bytes", "sha256"})
 
 
 def _uamopt() -> list[str]:
@@ -153,11 +159,11 @@ def _is_wall(key: str) -> bool:
     return key in WALL_KEYS or key.endswith(WALL_SUFFIX)
 
 
-def _strip(v: Any) -> Any:
+def _strip(v: Any, drop: frozenset[str] = frozenset()) -> Any:
     if isinstance(v, dict):
-        return {k: _strip(x) for k, x in v.items() if not _is_wall(k)}
+        return {k: _strip(x, drop) for k, x in v.items() if not (_is_wall(k) or k in drop)}
     if isinstance(v, list):
-        return [_strip(x) for x in v]
+        return [_strip(x, drop) for x in v]
     return v
 
 
@@ -214,6 +220,9 @@ def compare_file(a: Path, b: Path, norm_a=lambda t: t, norm_b=lambda t: t) -> st
     tb = norm_b(b.read_text(errors="replace"))
     if a.suffix in (".json", ".jsonl") or a.name == "stdout.txt":
         da, db = _json_docs(ta), _json_docs(tb)
+        if a.name == "manifest.json" and da is not None and db is not None:
+            da = [_strip(d, MANIFEST_KEYS) for d in da]
+            db = [_strip(d, MANIFEST_KEYS) for d in db]
         if da is not None and db is not None:
             if len(da) != len(db):
                 return f"{len(da)} JSON documents vs {len(db)}"
@@ -262,7 +271,7 @@ def compare_dirs(recorded: Path, new: Path, names: list[str], roots: tuple[str, 
         fa = {p.relative_to(ra) for p in ra.rglob("*") if p.is_file()}
         fb = {p.relative_to(rb) for p in rb.rglob("*") if p.is_file()} if rb.exists() else set()
         for rel in sorted(fa | fb):
-            if rel.name == "stderr.log" or rel.name in WALL_FILES:
+            if rel.name == "stderr.log" or rel.name in WALL_FILES | PROCESS_FILES:
                 continue
             tag = f"{name}/{rel}"
             if rel.suffix in NOTE_EXT:
