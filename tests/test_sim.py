@@ -184,3 +184,18 @@ def test_time_stamp_removes_binary_noise() -> None:
     assert json.dumps(time_stamped({"t_s": 0.1 + 0.2, "step": 3})) == '{"t_s": 0.3, "step": 3}'
     assert time_stamp(1234.5678901234) == 1234.567890123  # 1 ns resolution kept
     assert time_stamped({"step": 3}) == {"step": 3}
+
+
+def test_landed_aircraft_stays_in_its_layer() -> None:
+    """After a switch the CPF takes over from level flight: the comfort filter must not
+    carry the plan's last (vertical braking) acceleration on, which flew landed aircraft
+    20-70 m back out of their layer (paper geometry, 5 per layer, gradient policy)."""
+    sc = _sc(time={"duration_s": 20.0}, airspace={"x_max_m": 4000.0},
+             aircraft={"allow_start_in_conflict": True,
+                       "generator": {"placement": "uniform", "n_per_layer": 5, "seed": 5}})
+    log = Simulator(sc, planner="none", seed=5).run()
+    assert log.events_of("complete"), "the case should complete a switch"
+    heights = np.asarray(sc.layers.heights_m)
+    flying = log.active & (log.sw_state != 2)
+    dh = np.abs(log.pos[..., 1] - heights[log.layer])
+    assert np.all(dh[flying] <= H_TOL_M)

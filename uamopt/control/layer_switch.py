@@ -501,4 +501,9 @@ class LayerSwitcher:
         st.window[done] = self.cfg.backoff_window_initial
         st.req_step[done] = -1
         st.sw_k[done] = 0
+        # The plan ends in level flight at the layer's speed, so the acceleration the CPF's
+        # comfort filter starts from is 0, not the plan's last one (its vertical braking,
+        # ~a_max): carried over, the rate limit let that braking act on for seconds and the
+        # landed aircraft flew 20-70 m back out of its layer (docs/simulator.md "Profile").
+        st.accel_prev[done] = 0.0
         return events
