@@ -17,16 +17,19 @@ from uamopt.sim import Simulator
 def _instance(rng, C=5):
     options = [(c, L) for c in range(C) for L in (1, 2) if rng.random() < 0.6]
     n_opt = len(options)
-    opt_x = rng.uniform(0, 600, n_opt)
+    opt_c = np.array([c for c, _ in options])
     pairs_cc = [(i, j, float(rng.uniform(0, 10))) for i, j in itertools.combinations(range(C), 2)
                 if rng.random() < 0.4]
-    return dict(n_cand=C, cand=np.arange(C) + 10, opt_c=np.array([c for c, _ in options]),
-                opt_l=np.array([L for _, L in options]), opt_x=opt_x,
-                opt_land=opt_x + rng.uniform(200, 500, n_opt),
-                opt_corridor=rng.integers(0, 2, n_opt), opt_cost=rng.uniform(0, 8, n_opt),
+    exclusive = [(a, b) for a, b in itertools.combinations(range(n_opt), 2) if rng.random() < 0.2]
+    requires = [(o, c) for o in range(n_opt) for c in range(C)
+                if c != opt_c[o] and rng.random() < 0.1]
+    return dict(n_cand=C, cand=np.arange(C) + 10, opt_c=opt_c,
+                opt_l=np.array([L for _, L in options]),
+                opt_land=rng.uniform(0, 1000, n_opt), opt_cost=rng.uniform(0, 8, n_opt),
                 stay_cost=rng.uniform(0, 8, C), pairs_cc=pairs_cc,
-                running=[(0, 2000.0, 2300.0)] if rng.random() < 0.5 else [],
-                pad_m=float(rng.uniform(0, 300)), land_sep_m=rng.uniform(50, 150, n_opt),
+                exclusive=np.array(exclusive, dtype=np.int64).reshape(-1, 2),
+                requires=np.array(requires, dtype=np.int64).reshape(-1, 2),
+                land_sep_m=rng.uniform(50, 150, n_opt),
                 switch_cost_s=float(rng.uniform(0, 2)), time_limit_s=5.0)
 
 
@@ -36,22 +39,19 @@ def _enumerate(kw):
     C = kw["n_cand"]
     oc, ol = kw["opt_c"], kw["opt_l"]
     per = [[None] + [o for o in range(oc.size) if oc[o] == k] for k in range(C)]
-    lo = np.minimum(kw["opt_x"], kw["opt_land"]) - kw["pad_m"]
-    hi = np.maximum(kw["opt_x"], kw["opt_land"]) + kw["pad_m"]
     best = np.inf
     for choice in itertools.product(*per):
         on = [o for o in choice if o is not None]
         ok = True
         for a, b in itertools.combinations(on, 2):
-            if kw["opt_corridor"][a] == kw["opt_corridor"][b] and lo[a] < hi[b] and lo[b] < hi[a]:
+            if (a, b) in map(tuple, kw["exclusive"]) or (b, a) in map(tuple, kw["exclusive"]):
                 ok = False
             if ol[a] == ol[b] and abs(kw["opt_land"][a] - kw["opt_land"][b]) < max(
                     kw["land_sep_m"][a], kw["land_sep_m"][b]):
                 ok = False
-        for o in on:
-            for corr, xl, xh in kw["running"]:
-                if kw["opt_corridor"][o] == corr and lo[o] < xh and xl < hi[o]:
-                    ok = False
+        for o, c in kw["requires"]:
+            if o in on and choice[c] is None:
+                ok = False
         if not ok:
             continue
         cost = sum(kw["opt_cost"][o] + kw["switch_cost_s"] for o in on)
@@ -61,7 +61,7 @@ def _enumerate(kw):
     return best
 
 
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("seed", range(16))
 def test_milp_matches_enumeration(seed):
     kw = _instance(np.random.default_rng(seed))
     d = solve_assignment(**kw)
@@ -70,12 +70,18 @@ def test_milp_matches_enumeration(seed):
     assert d.predicted_conflict_s + kw["switch_cost_s"] * n_sw == pytest.approx(_enumerate(kw))
 
 
-def _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, dt, horizon, every):
-    """Step every point by hand (ZOH, bang-bang plan), test every pair at every sample."""
+def _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, dt, horizon, every, sub=10):
+    """Step every point by hand (ZOH, bang-bang plan), test every pair at every sample.
+
+    Returns ``{pair: (samples in conflict, distance at those samples, true closest
+    approach within half a sample of them)}``; the truth from the exact ZOH positions at
+    ``sub`` points per step."""
     m = len(pos)
     p = [list(map(float, q)) for q in pos]
     v = [list(map(float, q)) for q in vel]
     out = {}
+    fine = [[q[:] for q in p]]  # positions at t = j dt / sub
+    hits = []  # (pair, sample index)
 
     def check():
         for i in range(m):
@@ -91,20 +97,38 @@ def _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, dt, horizon, every):
                     key = (min(i, j), max(i, j))
                     c, d = out.get(key, (0, math.inf))
                     out[key] = (c + 1, min(d, ns))
+                    hits.append((key, n_checked[0]))
+        n_checked[0] += 1
 
+    n_checked = [0]
     check()
-    for k in range(int(math.ceil(horizon / dt))):
+    n_steps = int(math.ceil(horizon / dt))
+    for k in range(n_steps):
+        acc = []
         for i in range(m):
             kk, n = plan_k[i] + k, plan_n[i]
             a_x = ax[i] if kk < n else 0.0
             a_y = 0.0 if kk >= n else ay[i] if kk < n // 2 else -ay[i] if kk >= n - n // 2 else 0.0
-            p[i][0] += v[i][0] * dt + 0.5 * a_x * dt * dt
-            p[i][1] += v[i][1] * dt + 0.5 * a_y * dt * dt
-            v[i][0] += a_x * dt
-            v[i][1] += a_y * dt
+            acc.append((a_x, a_y))
+        for q in range(1, sub + 1):
+            h = dt * q / sub
+            fine.append([[p[i][c] + v[i][c] * h + 0.5 * acc[i][c] * h * h for c in (0, 1)]
+                         for i in range(m)])
+        for i in range(m):
+            p[i] = fine[-1][i][:]
+            v[i][0] += acc[i][0] * dt
+            v[i][1] += acc[i][1] * dt
         if (k + 1) % every == 0:
             check()
-    return out
+    true = {}
+    w = every * sub // 2  # half a sample in fine points
+    for key, s_idx in hits:
+        c0 = s_idx * every * sub
+        i, j = key
+        d = min(math.hypot(fine[t][i][0] - fine[t][j][0], fine[t][i][1] - fine[t][j][1])
+                for t in range(max(0, c0 - w), min(len(fine) - 1, c0 + w) + 1))
+        true[key] = min(true.get(key, math.inf), d)
+    return {key: (c, d, true[key]) for key, (c, d) in out.items()}
 
 
 def test_predict_matches_hand_stepping():
@@ -123,17 +147,24 @@ def test_predict_matches_hand_stepping():
     assert want
     got = {(int(i), int(j)): (int(c), float(d)) for i, j, c, d in zip(a, b, count, dmin)}
     assert set(got) == set(want)
+    between = 0
     for k in want:
-        assert got[k][0] == want[k][0]
-        assert got[k][1] == pytest.approx(want[k][1], rel=1e-9, abs=1e-6)
+        n_s, d_samples, d_true = want[k]
+        assert got[k][0] == n_s
+        # the closest approach between samples: never above the sampled distance, and
+        # within the neglected accelerations' a_max (sample / 2)^2 of the truth
+        assert got[k][1] <= d_samples + 1e-9
+        assert abs(got[k][1] - d_true) <= 4.7 * 0.25 ** 2 + 0.05
+        between += d_true < d_samples - 1.0
+    assert between  # the case has passes the samples alone would miss
 
 
-def _crowded(policy, **ls):
+def _crowded(policy, n=8, duration_s=6.0, **ls):
     return Scenario.model_validate({
-        "time": {"duration_s": 6.0}, "airspace": {"x_max_m": 4000.0},
+        "time": {"duration_s": duration_s}, "airspace": {"x_max_m": 4000.0},
         "layer_switching": {"policy": policy, **ls},
         "aircraft": {"allow_start_in_conflict": True,
-                     "generator": {"placement": "uniform", "n_per_layer": 8, "seed": 1}}})
+                     "generator": {"placement": "uniform", "n_per_layer": n, "seed": 1}}})
 
 
 def test_assignment_policy_switches_and_logs_decisions():
@@ -145,8 +176,9 @@ def test_assignment_policy_switches_and_logs_decisions():
 
 
 def test_assignment_time_limit_falls_back_to_alg3():
-    log = Simulator(_crowded("assignment", assignment_time_limit_s=1e-9), planner="none",
-                    seed=0).run()
+    # big enough that HiGHS's presolve does not finish it within the limit by itself
+    log = Simulator(_crowded("assignment", n=30, duration_s=3.0, assignment_time_limit_s=1e-9),
+                    planner="none", seed=0).run()
     fb = log.events_of("assignment_fallback")
     assert fb and all(e["status"] != 0 for e in fb)
     failed = [e for e in log.events_of("decision") if e["status"] != 0]

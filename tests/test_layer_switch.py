@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from uamopt.control.layer_switch import LayerSwitcher, count_within, trigger_probability
 from uamopt.fleet import IDLE, PENDING, SWITCHING, initial_state
@@ -177,12 +178,19 @@ def test_arrival_gap_rule_both_sides() -> None:
         sc, st, sw = _landing_setup(True, off)
         got = sw.arrival_free(st, np.array([1]), np.array([2]))[0]
         assert got == free, (off, got)
-    # a slower follower in the target layer is judged by its own (smaller) d_safe
+    # a slower follower in the target layer is not held at its speed: the stable field
+    # pulls it up to the layer's 60 m/s, so it is judged at its reach and at that speed
     sc, st, sw = _landing_setup(True, -80.0)
     T, x_arr = sw.landing(st, np.array([1]), np.array([2]))
-    st.vel[5, 0] = 45.0  # d_safe 72 m < 80 m
+    st.vel[5, 0] = 45.0  # d_safe 72 m < 80 m: free at constant speed
     st.pos[5, 0] = x_arr[0] - 80.0 - 45.0 * T[0]
-    assert sw.arrival_free(st, np.array([1]), np.array([2]))[0]
+    assert not sw.arrival_free(st, np.array([1]), np.array([2]))[0]
+    k = int(round(T[0] / sc.time.dt_s))
+    _, d_hi, v_top = sw.member_reach(st, k)
+    assert v_top[5] == pytest.approx(60.0) and d_hi[k, 5] > 45.0 * T[0] + 50.0
+    for margin, free in ((1.0, True), (-1.0, False)):
+        st.pos[5, 0] = x_arr[0] - ds_hi - margin - d_hi[k, 5]
+        assert sw.arrival_free(st, np.array([1]), np.array([2]))[0] == free
     assert not sw.arrival_free(st, np.array([1]), np.array([-1]))[0]
 
 
@@ -227,6 +235,40 @@ def test_gap_checked_aborts_a_request_whose_gap_closed() -> None:
     assert [e["type"] for e in ev] == ["start"] and st.sw_state[1] == SWITCHING
 
 
+def _reach_by_hand(sc, st, i: int, t: float) -> tuple[float, float, float]:
+    """Member i's displacement bounds after t [s] and its fastest speed, stepped by hand:
+    speed band (own, neighbours', the attraction/stable balance), acceleration ramp of the
+    comfort filter (lifted in conflict), a_max, zero-order hold."""
+    dt, a_max = sc.time.dt_s, sc.dynamics.a_max_mps2
+    x, v = st.pos[:, 0], st.vel[:, 0]
+    same = [j for j in range(st.n) if j != i and st.active[j] and st.sw_state[j] != SWITCHING
+            and st.layer[j] == st.layer[i]]
+    ahead = [j for j in same if (x[j], j) > (x[i], i)]
+    behind = [j for j in same if (x[j], j) < (x[i], i)]
+    f = min(ahead, key=lambda j: (x[j], j)) if ahead else None
+    r = max(behind, key=lambda j: (x[j], j)) if behind else None
+    band = [v[i]] + ([v[f]] if f is not None else []) + ([v[r]] if r is not None else [])
+    ds_i = d_safe_of(np.array([v[i]]), sc)[0]
+    e = max((x[f] - x[i]) - ds_i, 0.0) if f is not None else 0.0
+    v_eq = min(sc.layers.speeds_mps[st.layer[i]] + sc.cpf.w_attr / sc.cpf.w_stab * e,
+               sc.dynamics.v_max_mps)
+    v_hi, v_lo = max(band + [v_eq]), max(min(band), 0.0)
+    repelled = (f is not None and x[f] - x[i] < ds_i) or (
+        r is not None and x[i] - x[r] < d_safe_of(np.array([v[r]]), sc)[0])
+    jdt = np.inf if repelled else sc.cpf.jerk_max_mps3 * dt
+    a0 = min(max(st.accel_prev[i, 0], -a_max), a_max)
+    out = []
+    for sign, cap in ((1.0, v_hi), (-1.0, v_lo)):
+        vv, d = v[i], 0.0
+        for k in range(int(round(t / dt))):
+            a = sign * min(sign * a0 + (k + 1) * jdt, a_max)
+            v_next = min(vv + a * dt, cap) if sign > 0 else max(vv + a * dt, cap)
+            d += 0.5 * (vv + v_next) * dt
+            vv = v_next
+        out.append(d)
+    return out[1], out[0], v_hi
+
+
 def test_arrival_free_matches_bruteforce() -> None:
     rng = np.random.default_rng(3)
     sc = Scenario.model_validate({"layer_switching": {"policy": "gap-checked"},
@@ -238,6 +280,7 @@ def test_arrival_free_matches_bruteforce() -> None:
     st.pos[:, 0] = rng.uniform(0, 8000, n)
     speeds = np.asarray(sc.layers.speeds_mps)
     st.vel[:, 0] = speeds[st.layer] + rng.uniform(-5, 5, n)
+    st.accel_prev[:, 0] = rng.uniform(-2, 2, n)
     # a few aircraft already switching (into the other layer), part-way through
     for i in rng.choice(n, 6, replace=False):
         st.target[i] = 3 - st.layer[i]
@@ -247,26 +290,59 @@ def test_arrival_free_matches_bruteforce() -> None:
     tg = 3 - st.layer[q]
     got = sw.arrival_free(st, q, tg)
     T, xa = sw.landing(st, q, tg)
+    reach = {}
     want = []
     for L, t, x in zip(tg, T, xa, strict=True):
-        p, v = [], []
+        ok = True
         for j in range(n):
             if st.sw_state[j] != SWITCHING and st.layer[j] == L:
-                p.append(st.pos[j, 0] + st.vel[j, 0] * t)
-                v.append(st.vel[j, 0])
+                key = (j, round(t / sc.time.dt_s))
+                if key not in reach:
+                    reach[key] = _reach_by_hand(sc, st, j, t)
+                d_lo, d_hi, v_top = reach[key]
+                lo, hi = st.pos[j, 0] + d_lo, st.pos[j, 0] + d_hi
             elif st.sw_state[j] == SWITCHING and st.target[j] == L:
                 R = (st.sw_n[j] - st.sw_k[j]) * sc.time.dt_s
                 e = st.pos[j, 0] + st.vel[j, 0] * R + 0.5 * st.sw_ax[j] * R * R
-                p.append(e - speeds[L] * (R - t))
-                v.append(speeds[L])
-        p, v = np.array(p), np.array(v)
-        ok = True
-        ah = p >= x
-        if ah.any():
-            ok &= (p[ah] - x).min() >= d_safe_of(speeds[L:L + 1], sc)[0]
-        if (~ah).any():
-            jb = np.argmax(np.where(~ah, p, -np.inf))
-            ok &= x - p[jb] >= d_safe_of(v[jb:jb + 1], sc)[0]
+                lo = hi = e - speeds[L] * (R - t)
+                v_top = speeds[L]
+            else:
+                continue
+            # blocked if some point of j's interval is within d_safe(v_L) ahead of the
+            # landing point or within j's own d_safe (at its fastest) behind it
+            if lo - x < d_safe_of(speeds[L:L + 1], sc)[0] and hi - x > -d_safe_of(
+                    np.array([v_top]), sc)[0]:
+                ok = False
         want.append(ok)
     np.testing.assert_array_equal(got, want)
     assert 0 < got.sum() < got.size  # the random case exercises both outcomes
+
+
+def test_member_reach_covers_the_flown_displacements() -> None:
+    """The CPF's layer traffic ends up within the reach predicted from a sample far more
+    often than at constant speed (paper geometry, 20 per layer, no switching, 9.3 s ahead:
+    the length of a switch). Measured: 94-95 % inside (> 1 m out: 5-6 %) against 25-29 %
+    within 1 m of constant speed; the misses are aircraft in dense conflicts, where the
+    repulsive field brakes below every neighbour's speed (docs/simulator.md)."""
+    from uamopt.sim import Simulator
+
+    sc = Scenario.model_validate({
+        "time": {"duration_s": 20.0}, "airspace": {"x_max_m": 4000.0},
+        "layer_switching": {"enabled": False},
+        "aircraft": {"allow_start_in_conflict": True,
+                     "generator": {"placement": "uniform", "n_per_layer": 20, "seed": 0}}})
+    log = Simulator(sc, planner="none", seed=0).run()
+    sw = LayerSwitcher(sc)
+    st = initial_state(sc, 0)
+    K = 93
+    inside = const = total = 0
+    for k in range(0, log.n_samples - K, 10):
+        st.pos, st.vel = log.pos[k].copy(), log.vel[k].copy()
+        st.accel_prev = log.accel[k - 1].copy() if k else np.zeros_like(st.pos)
+        d_lo, d_hi, _ = sw.member_reach(st, K)
+        moved = log.pos[k + K, :, 0] - log.pos[k, :, 0]
+        inside += int(np.sum((moved >= d_lo[K] - 1.0) & (moved <= d_hi[K] + 1.0)))
+        const += int(np.sum(np.abs(moved - st.vel[:, 0] * K * sc.time.dt_s) <= 1.0))
+        total += st.n
+    assert inside >= 0.9 * total
+    assert const <= 0.5 * total  # constant speed would not do

@@ -18,14 +18,20 @@ the horizon ``H`` sampled every ``sample_s``:
   over everyone for a ghost (its manoeuvre against both layers' traffic), ``c_i`` summed
   over the non-candidates for a candidate that stays;
 * an option is admissible only if its landing gap, predicted by
-  :meth:`uamopt.control.layer_switch.LayerSwitcher.arrival_free`, is ``>= d_safe`` on both
-  sides, and if its predicted smallest distance to any other aircraft during the horizon is
+  :meth:`uamopt.control.layer_switch.LayerSwitcher.arrival_blockers` (the target layer's
+  members within the CPF's reach, not at constant speed), is ``>= d_safe`` on both
+  sides, or blocked only by candidates, which must then leave (``s_o + z_c <= 1``; the
+  pair is then not predicted from the blocker staying), and if its predicted smallest distance to any other aircraft during the horizon is
   not below ``min(that of staying, vertical_min_m)`` (a manoeuvre is never predicted to
   bring anyone closer than staying would, unless it stays at least the protection zone's
   half-height away);
-* two options (or an option and a running switch) of one inter-layer corridor whose
-  manoeuvres overlap along x within ``d_safe`` of the faster layer exclude each other
-  (``s_a + s_b <= 1``), as do two landings in one layer closer than ``d_safe``.
+* every option's ghost is also predicted against every other option's ghost and every
+  running switch: an option predicted in 3-D conflict with a running switch is not
+  offered, two options whose ghosts are predicted in conflict with each other exclude each
+  other (``s_a + s_b <= 1``), as do two landings in one layer closer than ``d_safe``. (Two
+  aircraft starting the same manoeuvre side by side fly parallel plans and may go
+  together; an earlier rule excluded every pair of manoeuvres of one corridor within
+  ``d_safe`` along x, which serialised platoons into 9 s steps.)
 
 Objective: predicted conflict time plus ``switch_cost_s`` per manoeuvre,
 
@@ -86,8 +92,16 @@ def predict(pos: FloatA, vel: FloatA, active, plan_k: IntA, plan_n: IntA, plan_a
     ``plan_ax``, signed ``plan_ay``; ``plan_n = 0``: no plan) exactly (zero-order hold, the
     simulator's integration), then on at constant velocity. Returns ``(a, b, count,
     dmin)``: the point pairs ever predicted in conflict, the number of samples in conflict
-    and their smallest Euclidean distance [m] over those samples. All samples go into one
-    detector call (x shifted per sample), so the cost is one sort."""
+    and their closest approach [m] around those samples. All samples go into one detector
+    call (x shifted per sample), so the cost is one sort.
+
+    ``dmin`` is not the distance at the samples, which would miss a pass between two of
+    them (0.5 s apart, aircraft closing at up to ~30 m/s): around every conflict sample the
+    pair's relative motion is held at that sample's velocities over half a sample each way
+    (only forwards from the first sample, only backwards at the last) and its closest
+    approach taken. Neglecting the accelerations (``<= a_max`` each) errs by at most
+    ``a_max (sample_s / 2)^2`` (0.3 m). A pass below ~25 m is never missed: at the nearest
+    sample the pair is then within 30 m vertically and well inside ``d_h``, so in conflict."""
     from uamopt.physics.kinematics import SwitchPlan, schedule_accel
     from uamopt.physics.safety import conflict_pairs
 
@@ -115,7 +129,13 @@ def predict(pos: FloatA, vel: FloatA, active, plan_k: IntA, plan_n: IntA, plan_a
     if f.size == 0:
         e = np.zeros(0, dtype=np.int64)
         return e, e.copy(), e.copy(), np.zeros(0)
-    dist = np.hypot(P[lead, 0] - P[f, 0], P[lead, 1] - P[f, 1])
+    dp, dv = P[lead] - P[f], V[lead] - V[f]
+    k = f // m  # sample of the pair
+    half = 0.5 * every * dt
+    vv = np.einsum("ij,ij->i", dv, dv)
+    tau = np.where(vv > 0.0, -np.einsum("ij,ij->i", dp, dv) / np.where(vv > 0.0, vv, 1.0), 0.0)
+    tau = np.clip(tau, np.where(k == 0, 0.0, -half), np.where(k == S - 1, 0.0, half))
+    dist = np.hypot(dp[:, 0] + dv[:, 0] * tau, dp[:, 1] + dv[:, 1] * tau)
     a, b = f % m, lead % m
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     code = lo * m + hi
@@ -125,30 +145,34 @@ def predict(pos: FloatA, vel: FloatA, active, plan_k: IntA, plan_n: IntA, plan_a
     return uniq // m, uniq % m, count, dmin
 
 
-def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_x: FloatA,
-                     opt_land: FloatA, opt_corridor: IntA, opt_cost: FloatA,
-                     stay_cost: FloatA, pairs_cc: list[tuple[int, int, float]],
-                     running: list[tuple[int, float, float]], pad_m: float,
-                     land_sep_m: FloatA, switch_cost_s: float, time_limit_s: float,
+def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
+                     opt_cost: FloatA, stay_cost: FloatA, pairs_cc: list[tuple[int, int, float]],
+                     exclusive: IntA, land_sep_m: FloatA, switch_cost_s: float,
+                     time_limit_s: float, requires: IntA | None = None,
                      cand: IntA | None = None) -> Decision:
     """Build and solve the MILP (module docstring).
 
     Parameters
     ----------
-    n_cand : number of candidates ``C``; options ``o`` belong to candidate ``opt_c[o]``
-        and go to layer ``opt_l[o]``, start at ``opt_x`` and land at ``opt_land`` [m] in
-        corridor ``opt_corridor``; ``opt_cost`` their predicted conflict time [s].
+    n_cand : number of candidates ``C``; options ``o`` belong to candidate ``opt_c[o]``,
+        go to layer ``opt_l[o]`` and land at ``opt_land`` [m]; ``opt_cost`` their
+        predicted conflict time [s].
     stay_cost : ``[C]`` predicted conflict time of staying against non-candidates [s].
     pairs_cc : ``(c_i, c_j, tau)`` predicted conflicts between two candidates that stay.
-    running : ``(corridor, x_lo, x_hi)`` of the switches already flying.
-    pad_m : along-x clearance between two manoeuvres of one corridor [m].
-    land_sep_m : ``d_safe`` at the option's target layer speed [m].
+    exclusive : ``[K, 2]`` option pairs that exclude each other (their manoeuvres are
+        predicted in conflict); pairs of one candidate are excluded anyway.
+    land_sep_m : ``d_safe`` at the option's target layer speed [m]: two landings in one
+        layer closer than the larger of theirs exclude each other.
+    requires : ``[R, 2]`` (option, candidate): the option's landing slot is free only if
+        that candidate leaves its layer, ``s_o + z_c <= 1``.
     cand : aircraft index per candidate (reported back in the Decision).
     """
     t0 = time.perf_counter()
     C, n_o, P = int(n_cand), int(np.size(opt_c)), len(pairs_cc)
     opt_c = np.asarray(opt_c, dtype=np.int64).reshape(-1)
     opt_l = np.asarray(opt_l, dtype=np.int64).reshape(-1)
+    opt_land = np.asarray(opt_land, dtype=float).reshape(-1)
+    land_sep_m = np.asarray(land_sep_m, dtype=float).reshape(-1)
     cc = np.array(pairs_cc, dtype=float).reshape(-1, 3)
     ci, cj, tau_cc = cc[:, 0].astype(np.int64), cc[:, 1].astype(np.int64), cc[:, 2]
     # variables: z[0:C], s[C:C+n_o], y[C+n_o:C+n_o+P]
@@ -171,31 +195,42 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_x: FloatA,
     lb.append(np.full(P, -1.0))
     ub.append(np.full(P, np.inf))
     r += P
-    upper = np.ones(nv)
-    if n_o:
-        lo = np.minimum(opt_x, opt_land) - pad_m
-        hi = np.maximum(opt_x, opt_land) + pad_m
-    if n_o > 1:  # incompatible switch options: s_a + s_b <= 1
-        a, b = np.triu_indices(n_o, 1)
-        overlap = (opt_corridor[a] == opt_corridor[b]) & (lo[a] < hi[b]) & (lo[b] < hi[a])
-        landing = (opt_l[a] == opt_l[b]) & (
-            np.abs(opt_land[a] - opt_land[b]) < np.maximum(land_sep_m[a], land_sep_m[b]))
-        bad = (opt_c[a] != opt_c[b]) & (overlap | landing)
-        a, b = a[bad], b[bad]
-        rb = r + np.arange(a.size)
+    ex = np.asarray(exclusive, dtype=np.int64).reshape(-1, 2)
+    if n_o > 1:  # landings in one layer closer than d_safe: sorted per layer, windows
+        order = np.lexsort((opt_land, opt_l))
+        sep = float(land_sep_m.max())
+        for k in range(1, n_o):  # neighbours in the sorted order until out of reach
+            a, b = order[:-k], order[k:]
+            near = (opt_l[a] == opt_l[b]) & (opt_land[b] - opt_land[a] < sep)
+            if not np.any(near):
+                break
+            a, b = a[near], b[near]
+            close = opt_land[b] - opt_land[a] < np.maximum(land_sep_m[a], land_sep_m[b])
+            ex = np.concatenate([ex, np.stack([a[close], b[close]], axis=1)])
+    if ex.size:  # s_a + s_b <= 1, once per pair, not within one candidate
+        ex = np.unique(np.sort(ex, axis=1), axis=0)
+        ex = ex[opt_c[ex[:, 0]] != opt_c[ex[:, 1]]]
+        rb = r + np.arange(ex.shape[0])
         rows += [rb, rb]
-        cols += [C + a, C + b]
-        vals += [np.ones(a.size), np.ones(a.size)]
-        lb.append(np.full(a.size, -np.inf))
-        ub.append(np.ones(a.size))
-        r += a.size
-    if running and n_o:  # options overlapping a running switch of the same corridor: none
-        for corr, xl, xh in running:
-            upper[C + np.flatnonzero((opt_corridor == corr) & (lo < xh) & (xl < hi))] = 0.0
+        cols += [C + ex[:, 0], C + ex[:, 1]]
+        vals += [np.ones(rb.size), np.ones(rb.size)]
+        lb.append(np.full(rb.size, -np.inf))
+        ub.append(np.ones(rb.size))
+        r += rb.size
+    rq = np.zeros((0, 2), dtype=np.int64) if requires is None else \
+        np.asarray(requires, dtype=np.int64).reshape(-1, 2)
+    if rq.size:  # s_o + z_c <= 1: the blocking candidate must switch too
+        rr = r + np.arange(rq.shape[0])
+        rows += [rr, rr]
+        cols += [C + rq[:, 0], rq[:, 1]]
+        vals += [np.ones(rr.size), np.ones(rr.size)]
+        lb.append(np.full(rr.size, -np.inf))
+        ub.append(np.ones(rr.size))
+        r += rr.size
     A = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(r, nv))
     t1 = time.perf_counter()
-    res = milp(cost, integrality=np.ones(nv), bounds=Bounds(np.zeros(nv), upper),
+    res = milp(cost, integrality=np.ones(nv), bounds=Bounds(np.zeros(nv), np.ones(nv)),
                constraints=[LinearConstraint(A, np.concatenate(lb), np.concatenate(ub))],
                options={"time_limit": float(time_limit_s), "disp": False})
     elapsed = time.perf_counter() - t0

@@ -79,6 +79,7 @@ from uamopt.physics.kinematics import (
     layer_switch_profile,
     schedule_accel,
 )
+from uamopt.physics.safety import effective_layers, layer_neighbours
 
 __all__ = ["trigger_probability", "count_within", "LayerSwitcher"]
 
@@ -171,9 +172,18 @@ class LayerSwitcher:
         return T, st.pos[idx, 0] + 0.5 * (st.vel[idx, 0] + self.speeds[tgt]) * T
 
     def arrival_free(self, st: SimState, idx: IntA, tgt: IntA) -> BoolA:
-        """Arrival-gap rule (``gap-checked``, ``assignment``): is the landing slot of
-        aircraft ``idx`` in layer
-        ``tgt`` free? (``False`` where ``tgt < 0``.)
+        """Is the landing slot of aircraft ``idx`` in layers ``tgt`` free (no blocker, see
+        :meth:`arrival_blockers`)? ``False`` where ``tgt < 0``."""
+        free = tgt >= 0
+        req, _ = self.arrival_blockers(st, idx, tgt)
+        free[req] = False
+        return free
+
+    def arrival_blockers(self, st: SimState, idx: IntA, tgt: IntA) -> tuple[IntA, IntA]:
+        """Arrival-gap rule (``gap-checked``, ``assignment``): what blocks the landing slot
+        of aircraft ``idx`` in layers ``tgt``? Returns ``(request, blocker)`` pairs:
+        positions into ``idx`` and the blocking aircraft (-1: an aircraft already
+        switching into the layer). Requests with ``tgt < 0`` are not looked at.
 
         Aircraft i would start its switch now and land after ``T_i = n_i dt`` at
         ``x_i* = x_i + (v_i + v_L) T_i / 2`` with speed ``v_L`` (the layer's speed).
@@ -190,11 +200,21 @@ class LayerSwitcher:
         at least ``d_safe(v_j)`` behind (it follows i) -- the simulator's own conflict
         rule (follower's ``d_safe``, adjacent pairs only) at the landing instant. The
         neighbours are found per target layer by one sort and ``searchsorted`` windows
-        (no all-pairs matrix)."""
-        free = np.zeros(idx.size, dtype=bool)
-        valid = tgt >= 0
-        if not np.any(valid):
-            return free
+        (no all-pairs matrix).
+
+        The members flying in L are not held at constant speed but within the **reach**
+        of the CPF (:meth:`member_reach`), because the CPF does not fly them at constant
+        speed: a follower far behind its leader is pulled up to where the attractive and
+        stable fields balance (measured: 45 -> 59 m/s within 8 s, and a lander touched
+        down 1.6 m in front of it). Member j occupies ``[x_j + D_lo(T), x_j + D_hi(T)]``
+        and blocks the slot if any point of that interval is closer than ``d_safe(v_L)``
+        ahead of the landing point or ``d_safe(v_hi)`` behind it (for a single point this
+        is the nearest-neighbour rule above)."""
+        out_r: list[IntA] = [np.zeros(0, dtype=np.int64)]
+        out_j: list[IntA] = [np.zeros(0, dtype=np.int64)]
+        valid = np.flatnonzero(tgt >= 0)
+        if not valid.size:
+            return out_r[0], out_j[0]
         iv, tv = idx[valid], tgt[valid]
         T, x_arr = self.landing(st, iv, tv)
         ds_own = d_safe_of(self.speeds[tv], self.sc)  # i as follower
@@ -205,43 +225,110 @@ class LayerSwitcher:
         R = (st.sw_n[ks] - st.sw_k[ks]) * self.dt
         vl_k = self.speeds[st.target[ks]]
         e_k = st.pos[ks, 0] + st.vel[ks, 0] * R + 0.5 * st.sw_ax[ks] * R * R
-        m_lay = np.concatenate([st.layer[inl], st.target[ks]])
-        m_x0 = np.concatenate([st.pos[inl, 0], e_k - vl_k * R])
-        m_v = np.concatenate([st.vel[inl, 0], vl_k])
-        ok = np.ones(iv.size, dtype=bool)
+        kT = np.rint(T / self.dt).astype(np.int64)
+        D_lo, D_hi, v_top = self.member_reach(st, int(kT.max()))
+        il = np.flatnonzero(inl)
+        m_lay = np.concatenate([st.layer[il], st.target[ks]])
+        m_x0 = np.concatenate([st.pos[il, 0], e_k - vl_k * R])
+        m_src = np.concatenate([il, np.full(ks.size, -1)])  # reach table column; -1: plan
+        m_v = np.concatenate([v_top[il], vl_k])  # fastest speed: its d_safe as follower
         for L in np.unique(tv):  # few layers
             q = np.flatnonzero(tv == L)
             m = m_lay == L
             if not np.any(m):
                 continue
-            x0, v = m_x0[m], m_v[m]
+            x0, src, vm = m_x0[m], m_src[m], m_v[m]
             order = np.argsort(x0, kind="stable")
-            x0, v = x0[order], v[order]
-            d_max = float(max(ds_own[q].max(), d_safe_of(np.array([np.abs(v).max()]), self.sc)[0]))
-            # any neighbour that could be within d_max at T: x0 in [x* - d - v_hi T, x* + d - v_lo T]
-            lo = np.searchsorted(x0, x_arr[q] - d_max - v.max() * T[q] - 1e-9, side="left")
-            hi = np.searchsorted(x0, x_arr[q] + d_max - v.min() * T[q] + 1e-9, side="right")
+            x0, src, vm = x0[order], src[order], vm[order]
+            ds_m = d_safe_of(vm, self.sc)  # a member as follower, at its fastest
+            d_max = float(max(ds_own[q].max(), ds_m.max()))
+            k_end = int(kT[q].max())
+            far = np.where(src >= 0, D_hi[k_end, np.maximum(src, 0)], vm * T[q].max())
+            near = np.where(src >= 0, D_lo[0, np.maximum(src, 0)], 0.0)
+            # any member that could be within d_max at T: x0 in [x* - d - D_hi, x* + d - D_lo]
+            lo = np.searchsorted(x0, x_arr[q] - d_max - far.max() - 1e-9, side="left")
+            hi = np.searchsorted(x0, x_arr[q] + d_max - near.min() + 1e-9, side="right")
             cnt = hi - lo
             if not np.any(cnt):
                 continue
             r = np.repeat(np.arange(q.size), cnt)  # request of each candidate
             j = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
-            rel = x0[j] + v[j] * T[q][r] - x_arr[q][r]  # predicted position - landing point
-            ahead = rel >= 0.0
-            bad = np.zeros(q.size, dtype=bool)
-            if np.any(ahead):  # nearest ahead: smallest rel >= 0
-                near = np.full(q.size, np.inf)
-                np.minimum.at(near, r[ahead], rel[ahead])
-                bad |= near < ds_own[q]
-            if np.any(~ahead):  # nearest behind: largest rel < 0, judged by its d_safe
-                rb, gb, jb = r[~ahead], -rel[~ahead], j[~ahead]
-                o = np.lexsort((gb, rb))  # per request, the smallest gap first
-                first = np.r_[True, rb[o][1:] != rb[o][:-1]]
-                rr, gg, jj = rb[o][first], gb[o][first], jb[o][first]
-                bad[rr] |= gg < d_safe_of(v[jj], self.sc)
-            ok[q] = ~bad
-        free[valid] = ok
-        return free
+            # the member's predicted interval relative to the landing point
+            kr, sj = kT[q][r], np.maximum(src[j], 0)
+            plan_d = vm[j] * T[q][r]
+            rel_lo = x0[j] + np.where(src[j] >= 0, D_lo[kr, sj], plan_d) - x_arr[q][r]
+            rel_hi = x0[j] + np.where(src[j] >= 0, D_hi[kr, sj], plan_d) - x_arr[q][r]
+            hit = (rel_lo < ds_own[q][r]) & (rel_hi > -ds_m[j])
+            out_r.append(valid[q[r[hit]]])
+            out_j.append(src[j[hit]])
+        return np.concatenate(out_r), np.concatenate(out_j)
+
+    def speed_envelope(self, st: SimState) -> tuple[FloatA, FloatA]:
+        """Speeds ``(v_lo, v_hi)`` [m/s] each aircraft flying in a layer may take over the
+        next seconds under the CPF (used for the layer's members by :meth:`arrival_free`).
+
+        Besides its own speed: the speeds of its two same-layer neighbours (the velocity
+        consensus pulls towards them) and, upwards, the quasi-steady speed where the
+        attractive field towards its leader balances the stable field,
+        ``v_n + (w_attr / w_stab) (gap - d_safe)`` (the stable field's pole, 2 w_stab, is
+        fast against the attraction's, so the speed settles there within ~1 s while the
+        gap changes slowly), capped at ``v_max``; with ``w_stab = 0``, ``v_max``. The
+        leader is the current one: if it switches away too, the follower may speed up
+        beyond this (docs/simulator.md, "Switching policies"). Not a bound on every
+        policy (a goal or the QP's own weights can do more); a model of the paper's CPF
+        that the measured 8-9 s deviations stay inside."""
+        sc = self.sc
+        v = st.vel[:, 0]
+        key = effective_layers(st.layer, st.in_layer)
+        front, rear = layer_neighbours(st.pos[:, 0], key)
+        v_f = np.where(front >= 0, v[np.maximum(front, 0)], v)
+        v_r = np.where(rear >= 0, v[np.maximum(rear, 0)], v)
+        v_max = float(sc.dynamics.v_max_mps)
+        if sc.cpf.w_stab > 0:
+            gap = np.where(front >= 0, st.pos[np.maximum(front, 0), 0] - st.pos[:, 0], 0.0)
+            e = np.maximum(gap - d_safe_of(v, sc), 0.0)
+            v_n = self.speeds[np.clip(st.layer, 0, self.speeds.size - 1)]
+            v_eq = np.minimum(v_n + sc.cpf.w_attr / sc.cpf.w_stab * e, v_max)
+        else:
+            v_eq = np.full(st.n, v_max)
+        v_lo = np.maximum(np.minimum(np.minimum(v, v_f), v_r), 0.0)  # flies ahead
+        v_hi = np.maximum(np.maximum(np.maximum(v, v_f), v_r), v_eq)
+        return v_lo, v_hi
+
+    def member_reach(self, st: SimState, n_steps: int) -> tuple[FloatA, FloatA, FloatA]:
+        """How far each aircraft flying in a layer can get under the CPF: displacement
+        bounds ``D_lo, D_hi`` ``[n_steps + 1, N]`` [m] after ``k`` steps, and its fastest
+        speed ``[N]`` [m/s].
+
+        The speed stays within :meth:`speed_envelope` and changes no faster than the
+        gradient policy's comfort filter allows: the acceleration over step ``k`` is within
+        ``a_0 -+ (k + 1) jerk_max dt`` (``a_0`` the last applied one) and ``+-a_max``. The
+        filter is lifted while the repulsive field acts, so an aircraft in conflict now,
+        or ``cpf.jerk_max_mps3 = None``, may use ``+-a_max`` at once. Both bounds are
+        monotone in k, so capping the speed at the envelope is exact; displacements by
+        the zero-order hold (mean of the step's end speeds times dt)."""
+        sc, dt = self.sc, self.dt
+        v = st.vel[:, 0]
+        v_lo, v_hi = self.speed_envelope(st)
+        a_max = float(self.a_max)
+        a0 = np.clip(st.accel_prev[:, 0], -a_max, a_max)
+        jerk = sc.cpf.jerk_max_mps3
+        ramp = np.arange(1, n_steps + 1)[:, None] * (np.inf if jerk is None else jerk * dt)
+        ds = d_safe_of(v, sc)
+        key = effective_layers(st.layer, st.in_layer)
+        front, rear = layer_neighbours(st.pos[:, 0], key)
+        gap_f = np.where(front >= 0, st.pos[np.maximum(front, 0), 0] - st.pos[:, 0], np.inf)
+        gap_r = np.where(rear >= 0, st.pos[:, 0] - st.pos[np.maximum(rear, 0), 0], np.inf)
+        repelled = (gap_f < ds) | (gap_r < d_safe_of(v[np.maximum(rear, 0)], sc))
+        ramp = np.where(repelled[None, :], np.inf, ramp)
+        a_up = np.minimum(a0[None, :] + ramp, a_max)
+        a_dn = np.maximum(a0[None, :] - ramp, -a_max)
+        zero = np.zeros((1, st.n))
+        V_hi = np.minimum(v + np.vstack([zero, np.cumsum(a_up, axis=0)]) * dt, v_hi)
+        V_lo = np.maximum(v + np.vstack([zero, np.cumsum(a_dn, axis=0)]) * dt, v_lo)
+        D_hi = np.vstack([zero, np.cumsum(0.5 * (V_hi[1:] + V_hi[:-1]), axis=0) * dt])
+        D_lo = np.vstack([zero, np.cumsum(0.5 * (V_lo[1:] + V_lo[:-1]), axis=0) * dt])
+        return D_lo, D_hi, v_hi
 
     def decide(self, st: SimState, pairs: tuple[IntA, IntA], d_safe: FloatA):
         """The ``assignment`` MILP for the current state (:mod:`uamopt.control.assignment`);
@@ -257,14 +344,19 @@ class LayerSwitcher:
         where = np.full(n, -1, dtype=np.int64)
         where[cand] = np.arange(C)
         nl = self.heights.size
-        opt_c, opt_l = [], []
-        for step in (1, -1):
-            tgt = st.layer[cand] + step
-            ok = (tgt >= cfg.min_target_layer) & (tgt <= nl - 1)
-            ok[ok] = self.arrival_free(st, cand[ok], tgt[ok])
-            opt_c.append(np.flatnonzero(ok))
-            opt_l.append(tgt[ok])
-        oc, ol = np.concatenate(opt_c), np.concatenate(opt_l)
+        # options: every candidate to each adjacent flight layer whose landing slot is
+        # free, or blocked only by candidates, which then must leave (s_o + z_j <= 1)
+        both_c = np.concatenate([np.arange(C), np.arange(C)])
+        both_l = np.concatenate([st.layer[cand] + 1, st.layer[cand] - 1])
+        inside = (both_l >= cfg.min_target_layer) & (both_l <= nl - 1)
+        oc, ol = both_c[inside], both_l[inside]
+        req, blk = self.arrival_blockers(st, cand[oc], ol)
+        hard = np.zeros(oc.size, dtype=bool)
+        hard[req[(blk < 0) | (where[np.maximum(blk, 0)] < 0)]] = True
+        oc, ol = oc[~hard], ol[~hard]
+        renum = np.cumsum(~hard) - 1
+        soft = ~hard[req]
+        need_o, need_j = renum[req[soft]], blk[soft]  # option, aircraft that must leave
         ai = cand[oc]
         n_o = oc.size
         plan = layer_switch_plan(self._profile(st.vel[ai, 0], st.pos[ai, 1], ol), self.dt)
@@ -287,11 +379,27 @@ class LayerSwitcher:
         o = b[one] - n
         j = a[one]
         own = j == ai[o]
+        # a pair with an aircraft the option requires to leave is not predicted from that
+        # aircraft staying (its own manoeuvre is checked as a ghost, below)
+        own |= np.isin(o * n + j, need_o * n + need_j)
         o, j, t_o, d_o = o[~own], j[~own], tau[one][~own], dmin[one][~own]
         opt_cost = np.zeros(n_o)
         np.add.at(opt_cost, o, t_o)
         opt_dmin = np.full(n_o, np.inf)
         np.minimum.at(opt_dmin, o, d_o)
+        # per pair: the manoeuvre must not bring the aircraft closer to anyone than it is
+        # now (or than the protection zone's half-height): staying is predicted at
+        # constant velocity, which the CPF does not fly when two are close, so "no closer
+        # than staying" alone let a switcher pass 0.4 m from the leader it had 10 m ahead
+        d_now = np.hypot(*(st.pos[j] - st.pos[ai[o]]).T)
+        closer = d_o < np.minimum(d_now, sc.safety.vertical_min_m) - 1e-9
+        worse = np.zeros(n_o, dtype=bool)
+        worse[o[closer]] = True
+        # a manoeuvre predicted in conflict with a running switch is not offered; two
+        # whose ghosts are predicted in conflict with each other exclude each other
+        worse[o[sw[j]]] = True
+        gg = ga & gb
+        ex_a, ex_b = a[gg] - n, b[gg] - n
         real = ~gb
         ra, rb, rt, rd = a[real], b[real], tau[real], dmin[real]
         wa, wb = where[ra], where[rb]
@@ -306,22 +414,20 @@ class LayerSwitcher:
         pairs_cc = list(zip(wa[both].tolist(), wb[both].tolist(), rt[both].tolist()))
         # a manoeuvre must not be predicted to bring the aircraft closer to anyone than
         # staying would, or than the vertical floor of the protection zone
-        keep = opt_dmin >= np.minimum(stay_dmin[oc], sc.safety.vertical_min_m) - 1e-9
+        keep = (opt_dmin >= np.minimum(stay_dmin[oc], sc.safety.vertical_min_m) - 1e-9) & ~worse
         oc, ol, ai = oc[keep], ol[keep], ai[keep]
+        new_index = np.cumsum(keep) - 1
+        both_kept = keep[ex_a] & keep[ex_b]
+        exclusive = np.stack([new_index[ex_a[both_kept]], new_index[ex_b[both_kept]]], axis=1)
+        kept = keep[need_o]
+        requires = np.stack([new_index[need_o[kept]], where[need_j[kept]]], axis=1)
         T, x_land = self.landing(st, ai, ol)
-        swk = np.flatnonzero(sw & (st.target >= 0))
-        R = (st.sw_n[swk] - st.sw_k[swk]) * self.dt
-        e_k = st.pos[swk, 0] + st.vel[swk, 0] * R + 0.5 * st.sw_ax[swk] * R * R
-        running = list(zip(_pair_key(st.layer[swk], st.target[swk]).tolist(),
-                           np.minimum(st.pos[swk, 0], e_k).tolist(),
-                           np.maximum(st.pos[swk, 0], e_k).tolist()))
         t_pred = time.perf_counter() - t0
         dec = solve_assignment(
-            n_cand=C, cand=cand, opt_c=oc, opt_l=ol, opt_x=st.pos[ai, 0], opt_land=x_land,
-            opt_corridor=_pair_key(st.layer[ai], ol), opt_cost=opt_cost[keep],
-            stay_cost=stay_cost, pairs_cc=pairs_cc, running=running,
-            pad_m=float(d_safe_of(np.array([self.speeds.max()]), sc)[0]),
-            land_sep_m=d_safe_of(self.speeds[ol], sc), switch_cost_s=cfg.assignment_switch_cost_s,
+            n_cand=C, cand=cand, opt_c=oc, opt_l=ol, opt_land=x_land,
+            opt_cost=opt_cost[keep], stay_cost=stay_cost, pairs_cc=pairs_cc,
+            exclusive=exclusive, requires=requires, land_sep_m=d_safe_of(self.speeds[ol], sc),
+            switch_cost_s=cfg.assignment_switch_cost_s,
             time_limit_s=cfg.assignment_time_limit_s)
         dec.extras["predict_s"] = t_pred
         return dec
