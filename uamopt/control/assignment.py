@@ -21,10 +21,12 @@ the horizon ``H`` sampled every ``sample_s``:
   :meth:`uamopt.control.layer_switch.LayerSwitcher.arrival_blockers` (the target layer's
   members within the CPF's reach, not at constant speed), is ``>= d_safe`` on both
   sides, or blocked only by candidates, which must then leave (``s_o + z_c <= 1``; the
-  pair is then not predicted from the blocker staying), and if its predicted smallest distance to any other aircraft during the horizon is
-  not below ``min(that of staying, vertical_min_m)`` (a manoeuvre is never predicted to
-  bring anyone closer than staying would, unless it stays at least the protection zone's
-  half-height away);
+  pair is then not predicted from the blocker staying), and if its ghost's predicted
+  closest approach (between samples, :func:`predict`) to every other aircraft ``j`` is
+  not below ``min(|s_i - s_j| now, vertical_min_m)`` nor its smallest one below
+  ``min(that of staying, vertical_min_m)``: a manoeuvre is never predicted to bring the
+  switcher closer to anyone than it is now, or than staying would, unless they stay at
+  least the protection zone's half-height apart (docs/assumptions.md A24);
 * every option's ghost is also predicted against every other option's ghost and every
   running switch: an option predicted in 3-D conflict with a running switch is not
   offered, two options whose ghosts are predicted in conflict with each other exclude each
@@ -36,7 +38,8 @@ the horizon ``H`` sampled every ``sample_s``:
 Objective: predicted conflict time plus ``switch_cost_s`` per manoeuvre,
 
     min  sum_i c_i z_i + sum_o (c_o + switch_cost_s) s_o + sum_{p in C x C} tau_p y_p
-    s.t. z_i + sum_{o of i} s_o = 1,   y_p >= z_i + z_j - 1,   incompatibilities,   binaries
+    s.t. z_i + sum_{o of i} s_o = 1,   y_p >= z_i + z_j - 1,   s_a + s_b <= 1 (exclusive),
+         s_o + z_c <= 1 (blocker c must leave),   binaries
 
 (``y_p`` = both candidates of pair ``p`` stay). A pair is counted once when at most one of
 its aircraft switches; with both switching each ghost's cost counts it (an overestimate

@@ -1,7 +1,8 @@
 r"""Layer switching (paper Sec. IV-B inter-layer optimisation, Alg. 3), vectorised.
 
 Size: over 500 lines on purpose: the state machine, its two triggers, the arrival-gap check
-and the hand-off to the assignment MILP share one per-aircraft state and one event stream.
+(with the CPF reach it predicts the target layer by) and the hand-off to the assignment
+MILP share one per-aircraft state and one event stream.
 
 State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
 
@@ -31,7 +32,8 @@ State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
   paper, whose Alg. 3 lands without looking). The landing slot of a switch started
   now is predicted exactly from the discrete plan (duration ``T = n dt``, landing point
   ``x + (v_x + v_L) T / 2`` at speed ``v_L``) and the target layer's members are predicted
-  at ``T``: aircraft flying in it at constant speed, aircraft already switching into it
+  at ``T``: aircraft flying in it within their reach under the CPF (:meth:`LayerSwitcher.member_reach`),
+  aircraft already switching into it
   from their own plan's landing point. The slot is free iff the nearest predicted aircraft
   ahead is >= ``d_safe(v_L)`` ahead and the nearest behind is >= its own ``d_safe`` behind
   (:meth:`LayerSwitcher.arrival_free`). It is applied twice: (1) at the trigger, only
@@ -189,8 +191,8 @@ class LayerSwitcher:
         ``x_i* = x_i + (v_i + v_L) T_i / 2`` with speed ``v_L`` (the layer's speed).
         Predicted members of layer L at ``T_i``:
 
-        * aircraft flying in L (any switching state but SWITCHING), at constant speed:
-          ``x_j + v_j T_i``, speed ``v_j``;
+        * aircraft flying in L (any switching state but SWITCHING): within their reach
+          under the CPF (below), ``[x_j + D_lo(T_i), x_j + D_hi(T_i)]``;
         * aircraft already SWITCHING into L, ``R_k`` [s] of plan left, landing at
           ``e_k``: ``e_k - v_L (R_k - T_i)``, speed ``v_L``. After both have landed both
           fly ``v_L`` and the gap is constant, so this is also right when ``R_k > T_i``.
