@@ -14,15 +14,16 @@ from uamopt.scenario import Scenario
 from uamopt.sim import Simulator
 
 
-def _instance(rng, C=5):
+def _instance(rng, C=5, link=1.0):
     options = [(c, L) for c in range(C) for L in (1, 2) if rng.random() < 0.6]
     n_opt = len(options)
     opt_c = np.array([c for c, _ in options])
     pairs_cc = [(i, j, float(rng.uniform(0, 10))) for i, j in itertools.combinations(range(C), 2)
-                if rng.random() < 0.4]
-    exclusive = [(a, b) for a, b in itertools.combinations(range(n_opt), 2) if rng.random() < 0.2]
+                if rng.random() < 0.4 * link]
+    exclusive = [(a, b) for a, b in itertools.combinations(range(n_opt), 2)
+                 if rng.random() < 0.2 * link]
     requires = [(o, c) for o in range(n_opt) for c in range(C)
-                if c != opt_c[o] and rng.random() < 0.1]
+                if c != opt_c[o] and rng.random() < 0.1 * link]
     return dict(n_cand=C, cand=np.arange(C) + 10, opt_c=opt_c,
                 opt_l=np.array([L for _, L in options]),
                 opt_land=rng.uniform(0, 1000, n_opt), opt_cost=rng.uniform(0, 8, n_opt),
@@ -68,6 +69,20 @@ def test_milp_matches_enumeration(seed):
     assert d.ok
     n_sw = int(np.count_nonzero(d.target >= 0))
     assert d.predicted_conflict_s + kw["switch_cost_s"] * n_sw == pytest.approx(_enumerate(kw))
+
+
+def test_milp_candidates_alone_match_enumeration():
+    """Candidates linked to nobody are decided without the solver: same optimum."""
+    alone = 0
+    for seed in range(16):
+        kw = _instance(np.random.default_rng(100 + seed), C=6, link=0.25)
+        kw["opt_land"] = kw["opt_land"] + 2000.0 * kw["opt_c"]  # landings far apart
+        d = solve_assignment(**kw)
+        assert d.ok
+        n_sw = int(np.count_nonzero(d.target >= 0))
+        assert d.predicted_conflict_s + kw["switch_cost_s"] * n_sw == pytest.approx(_enumerate(kw))
+        alone += kw["n_cand"] - d.extras["n_joint"]
+    assert alone >= 16  # the decomposition was exercised
 
 
 def _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, dt, horizon, every, sub=10):

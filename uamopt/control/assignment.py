@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse.csgraph import connected_components
 
 __all__ = ["SAMPLE_S", "Decision", "predict", "solve_assignment"]
 
@@ -152,7 +153,7 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
                      opt_cost: FloatA, stay_cost: FloatA, pairs_cc: list[tuple[int, int, float]],
                      exclusive: IntA, land_sep_m: FloatA, switch_cost_s: float,
                      time_limit_s: float, requires: IntA | None = None,
-                     cand: IntA | None = None) -> Decision:
+                     cand: IntA | None = None, decompose: bool = True) -> Decision:
     """Build and solve the MILP (module docstring).
 
     Parameters
@@ -169,6 +170,8 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
     requires : ``[R, 2]`` (option, candidate): the option's landing slot is free only if
         that candidate leaves its layer, ``s_o + z_c <= 1``.
     cand : aircraft index per candidate (reported back in the Decision).
+    decompose : decide candidates linked to nobody without the solver (default); False:
+        one MILP over everything (the benchmark's reference).
     """
     t0 = time.perf_counter()
     C, n_o, P = int(n_cand), int(np.size(opt_c)), len(pairs_cc)
@@ -232,20 +235,45 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
         r += rr.size
     A = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(r, nv))
+    lo_r, up_r = np.concatenate(lb), np.concatenate(ub)
+    # Independent parts: candidates linked by no constraint and no pair term decide alone.
+    # A candidate alone takes its cheapest choice (exact, no solver call); the rest go to
+    # HiGHS as one smaller MILP. Same optimum as one MILP over everything.
+    var_c = np.concatenate([np.arange(C), opt_c, ci])
+    graph = sparse.coo_array((np.ones(ci.size + ex.shape[0] + rq.shape[0]), (
+        np.concatenate([ci, opt_c[ex[:, 0]], opt_c[rq[:, 0]]]),
+        np.concatenate([cj, opt_c[ex[:, 1]], rq[:, 1]]))), shape=(C, C))
+    n_comp, comp = connected_components(graph, directed=False)
+    alone = np.bincount(comp, minlength=n_comp)[comp] == 1  # per candidate
+    alone &= bool(decompose)
+    x = np.zeros(nv)
+    for c in np.flatnonzero(alone):  # z_c or one of its options: the cheapest (stay on ties)
+        mine = np.concatenate([[c], C + np.flatnonzero(opt_c == c)])
+        x[mine[np.argmin(cost[mine])]] = 1.0
+    joint = ~alone[var_c]
     t1 = time.perf_counter()
-    res = milp(cost, integrality=np.ones(nv), bounds=Bounds(np.zeros(nv), np.ones(nv)),
-               constraints=[LinearConstraint(A, np.concatenate(lb), np.concatenate(ub))],
-               options={"time_limit": float(time_limit_s), "disp": False})
+    status, message = 0, "every candidate decided alone"
+    if np.any(joint):
+        cols_j = np.flatnonzero(joint)
+        sub = A[:, cols_j]
+        rows_j = np.flatnonzero(np.diff(sub.tocsr().indptr) > 0)
+        res = milp(cost[cols_j], integrality=np.ones(cols_j.size),
+                   bounds=Bounds(np.zeros(cols_j.size), np.ones(cols_j.size)),
+                   constraints=[LinearConstraint(sub[rows_j], lo_r[rows_j], up_r[rows_j])],
+                   options={"time_limit": float(time_limit_s), "disp": False})
+        status, message = int(res.status), str(res.message)
+        if res.status == 0 and res.x is not None:
+            x[cols_j] = np.round(res.x)
     elapsed = time.perf_counter() - t0
     target = np.full(C, -1, dtype=np.int64)
     pred = float("nan")
-    if res.status == 0 and res.x is not None:
-        x = np.round(res.x)
+    if status == 0:
         on = np.flatnonzero(x[C:C + n_o] > 0.5)
         target[opt_c[on]] = opt_l[on]
         pred = float(conflict_cost @ x)
     return Decision(candidates=np.arange(C) if cand is None else np.asarray(cand),
-                    target=target, status=int(res.status), message=str(res.message),
+                    target=target, status=status, message=message,
                     solve_time_s=elapsed, predicted_conflict_s=pred,
                     predicted_stay_s=stay_total, n_vars=nv, n_constraints=r,
-                    extras=dict(build_s=t1 - t0, milp_s=elapsed - (t1 - t0)))
+                    extras=dict(build_s=t1 - t0, milp_s=elapsed - (t1 - t0),
+                                n_joint=int(np.count_nonzero(~alone))))
