@@ -20,8 +20,10 @@ BAD = [
     ("p-above-one", "success_probability = 1.5\n", "netcalc.success_probability", "less than or equal to 1"),
     ("ttl-zero", "ttl_rts_s = 0.0\n", "netcalc.ttl_rts_s", "greater than 0"),
     ("ttl-negative", "ttl_rtr_s = -0.05\n", "netcalc.ttl_rtr_s", "greater than 0"),
-    ("empty-loads", "loads_mb = []\n", "netcalc.loads_mb", "empty"),
-    ("negative-load", "loads_mb = [1.0, -2.0]\n", "netcalc.loads_mb", "greater than 0"),
+    ("empty-loads", "loads_mbps = []\n", "netcalc.loads_mbps", "empty"),
+    ("negative-load", "loads_mbps = [1.0, -2.0]\n", "netcalc.loads_mbps", "greater than 0"),
+    ("old-and-new-name", "loads_mb = [1.0]\nloads_mbps = [2.0]\n", "netcalc.loads_mb",
+     "old name of loads_mbps"),
     ("unknown-model", "service_model = 'fast'\n", "netcalc.service_model", "corrected"),
     ("target-off-grid", "delay_target_s = 9.0\n", "netcalc.delay_target_s", "beyond"),
 ]
@@ -43,3 +45,10 @@ def test_problem_files_load() -> None:
     root = Path(__file__).resolve().parents[1] / "problems" / "netcalc"
     assert scenario.load(root / "paper.toml").netcalc == scenario.default().netcalc
     assert scenario.load(root / "paper-service-model.toml").netcalc.service_model == "paper"
+
+
+def test_old_name_of_the_loads_is_read(tmp_path: Path) -> None:
+    """``loads_mb`` (0.1) is read as ``loads_mbps``: an old file keeps working."""
+    f = tmp_path / "old.toml"
+    f.write_text(HEAD + "loads_mb = [5.0, 10.0]\n")
+    assert scenario.load(f).netcalc.loads_mbps == (5.0, 10.0)

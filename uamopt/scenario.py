@@ -363,7 +363,8 @@ class Aircraft(_Section):
 class Netcalc(_Section):
     """Dual-plane delay analysis (Sec. III-B). Units: Mb, Mb/s, s (docs/assumptions.md A12).
 
-    ``loads_mb`` are offered loads in Mb per second: packets of ``packet_size_mb``
+    ``loads_mbps`` are offered loads [Mb/s] (``loads_mb``, its name in 0.1, is read
+    as the same field): packets of ``packet_size_mb``
     arrive as a Poisson process of rate ``load / packet_size_mb`` per second.
     ``split_step_s`` is the lattice on which the infimum over delay splits
     t1 + t2 + ... = t is taken; ``None`` means the gcd of the TTLs (then the grid
@@ -385,16 +386,26 @@ class Netcalc(_Section):
     ttl_cts_s: PosFloat = 0.05
     ttl_rtr_s: PosFloat = 0.05
     packet_size_mb: PosFloat = 1.0
-    loads_mb: Annotated[tuple[PosFloat, ...], Field(max_length=MAX_GRID_POINTS)] = tuple(float(x) for x in range(1, 61))
+    loads_mbps: Annotated[tuple[PosFloat, ...], Field(max_length=MAX_GRID_POINTS)] = tuple(float(x) for x in range(1, 61))
     delay_target_s: PosFloat = 1.5
     delay_grid_s: Annotated[tuple[NonNegFloat, ...], Field(max_length=MAX_GRID_POINTS)] = tuple(round(0.05 * k, 10) for k in range(0, 101))
     split_step_s: PosFloat | None = None
     union_horizon_s: PosFloat = 60.0
 
+    @model_validator(mode="before")
+    @classmethod
+    def _old_names(cls, data: Any) -> Any:
+        """``loads_mb`` (a rate named like a data amount) is the old name of ``loads_mbps``."""
+        if isinstance(data, dict) and "loads_mb" in data:
+            if "loads_mbps" in data:
+                raise ValueError("loads_mb: the old name of loads_mbps; give only loads_mbps")
+            data = {("loads_mbps" if k == "loads_mb" else k): v for k, v in data.items()}
+        return data
+
     @model_validator(mode="after")
     def _check(self) -> Netcalc:
-        if len(self.loads_mb) == 0:
-            raise ValueError("loads_mb: the load grid is empty")
+        if len(self.loads_mbps) == 0:
+            raise ValueError("loads_mbps: the load grid is empty")
         if len(self.delay_grid_s) < 2:
             raise ValueError("delay_grid_s: need at least two delays")
         if any(b <= a for a, b in zip(self.delay_grid_s, self.delay_grid_s[1:], strict=False)):

@@ -440,8 +440,8 @@ class Bounds:
 
 def scheme_bounds(nc: Netcalc, loads_mbps: np.ndarray | None = None,
                   method: Method = "union") -> Bounds:
-    """Bounds of all three schemes, vectorised over loads (default ``nc.loads_mb``)."""
-    loads = np.asarray(nc.loads_mb if loads_mbps is None else loads_mbps, dtype=float)
+    """Bounds of all three schemes, vectorised over loads (default ``nc.loads_mbps``)."""
+    loads = np.asarray(nc.loads_mbps if loads_mbps is None else loads_mbps, dtype=float)
     t = lattice(nc)
     return Bounds(t, loads, {name: scheme_ccdf(sc, nc, loads, t, method)
                              for name, sc in schemes(nc).items()})

@@ -151,7 +151,7 @@ def simulate(nc: Netcalc, loads_mbps: np.ndarray | None = None,
     ``done(scheme)`` is called after each scheme (a progress bar).
     """
     rng = np.random.default_rng(seed)
-    loads = np.asarray(nc.loads_mb if loads_mbps is None else loads_mbps, dtype=float)
+    loads = np.asarray(nc.loads_mbps if loads_mbps is None else loads_mbps, dtype=float)
     d = np.asarray(nc.delay_grid_s if delays_s is None else delays_s, dtype=float)
     sc = schemes(nc)
     out = {}

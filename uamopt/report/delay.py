@@ -13,7 +13,7 @@ name in the same folder, then ``os.replace``):
 
 "Failure probability" is ``P{D > d}`` (docs/assumptions.md A13). The claims are evaluated on the
 union bound (the paper's method) on a fine load grid reaching past every scheme's
-saturation, independent of ``loads_mb``.
+saturation, independent of ``loads_mbps``.
 """
 
 from __future__ import annotations
@@ -137,7 +137,7 @@ def evaluate_claims(loads: np.ndarray, p_target: dict[str, np.ndarray], target_s
 def _claims_loads(nc: Any, quick: bool) -> np.ndarray:
     rmax = max(sc.server.rate for sc in schemes(nc).values())
     step = 1.0 if quick else 0.5
-    hi = max(1.25 * rmax, float(max(nc.loads_mb)))
+    hi = max(1.25 * rmax, float(max(nc.loads_mbps)))
     return np.arange(step, hi + step / 2, step)
 
 
@@ -181,7 +181,7 @@ def write_delay_bounds(scenario: Any, out_dir: Path, *, quick: bool = False,
     """Compute Fig. 8's data for ``scenario.netcalc`` and write CSV, PNG, claims.json.
 
     ``quick`` shrinks the simulation (fewer loads and packets) and the claims' load
-    grid; the bounds are always computed on every load of ``loads_mb``. Returns a
+    grid; the bounds are always computed on every load of ``loads_mbps``. Returns a
     summary: paths written, the claims, tightness of each bound against the
     simulation, and timings (s). ``progress``: a bar on stderr, one unit per bound
     method, Monte-Carlo scheme, the claims' grid and the figure.
@@ -196,7 +196,7 @@ def _write_delay_bounds(scenario: Any, out_dir: Path, quick: bool, seed: int,
     t_start = time.perf_counter()
     nc = scenario.netcalc
     out_dir = Path(out_dir)  # created by the first write (uamopt.io), once all is computed
-    loads = np.asarray(nc.loads_mb, dtype=float)
+    loads = np.asarray(nc.loads_mbps, dtype=float)
     target = float(nc.delay_target_s)
     d_grid = np.asarray(nc.delay_grid_s, dtype=float)
 
