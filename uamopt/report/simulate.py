@@ -192,13 +192,18 @@ def _animation(log, sc, out: Path, max_frames: int = 120, progress: bool = False
     ax.plot(*bs, "k^", ms=10, clip_on=False, zorder=3)
     if sc.ris.stationary_position_m is not None and sc.ris.mounting == "stationary":
         ax.plot(*sc.ris.stationary_position_m, "gs", ms=8, zorder=3)
+    from matplotlib.collections import LineCollection
+
+    links = LineCollection([], colors="tab:green", lw=0.8, alpha=0.6, zorder=2)
+    ax.add_collection(links)
     sc_pts = ax.scatter([], [], s=18, zorder=4)
     txt = ax.text(0.01, 0.92, "", transform=ax.transAxes)
     ax.legend(handles=[Line2D([], [], marker="^", color="k", ls="", label="base station"),
                        Line2D([], [], marker="o", color="tab:green", ls="", label="RIS carrier"),
                        Line2D([], [], marker="o", color="tab:blue", ls="", label="aircraft"),
-                       Line2D([], [], marker="o", color="tab:red", ls="", label="switching layer")],
-              loc="upper right", fontsize=7, ncol=4)
+                       Line2D([], [], marker="o", color="tab:red", ls="", label="switching layer"),
+                       Line2D([], [], color="tab:green", lw=0.8, label="RIS link (pair)")],
+              loc="upper right", fontsize=7, ncol=5)
 
     def draw(k: int):
         a = log.active[k]
@@ -208,8 +213,10 @@ def _animation(log, sc, out: Path, max_frames: int = 120, progress: bool = False
         sc_pts.set_offsets(log.pos[k][a])
         color = np.where(carriers[a], "tab:green", "tab:blue")
         sc_pts.set_color(np.where(log.sw_state[k][a] == SWITCHING, "tab:red", color).tolist())
+        served = np.flatnonzero(a & (log.server[k] >= 0) & (log.server[k] < log.n_aircraft))
+        links.set_segments([[log.pos[k, log.server[k, i]], log.pos[k, i]] for i in served])
         txt.set_text(f"t = {log.t_s[k]:.1f} s")
-        return sc_pts, txt
+        return sc_pts, links, txt
 
     anim = FuncAnimation(fig, draw, frames=frames, blit=False)
     fps = max(1, int(round(len(frames) / max(log.t_s[-1], 1e-9))))

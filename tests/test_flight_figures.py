@@ -1,0 +1,38 @@
+"""``uamopt simulate``'s figures and GIF are written (the drawing itself is looked at by
+eye: docs/simulator.md says what each one shows)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from uamopt import scenario
+from uamopt.report import figures
+from uamopt.report.simulate import write_simulation
+
+
+def test_animation_and_figures_are_written(tmp_path: Path) -> None:
+    sc = scenario.from_mapping({"schema": "uamopt.problem/1", "time": {"duration_s": 2.0}})
+    m = write_simulation(sc, tmp_path, planner="none", animate=True, progress=False)
+    names = {Path(f).name for f in m["files"]}
+    assert {"trajectories.png", "velocity.png", "fields.png", "data_rate.png",
+            "animation.gif"} <= names
+    gif = Image.open(tmp_path / "animation.gif")
+    assert gif.n_frames > 1
+
+
+def test_an_off_scale_peak_is_clipped_and_named() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    t = np.arange(200) * 0.1
+    v = np.ones((200, 3))
+    v[2, 1] = 1e6  # a start in conflict: one huge repulsive sample
+    ax = figures.plot_field(t, v, "x")
+    assert ax.get_ylim()[1] < 10
+    texts = [x.get_text() for x in ax.texts]
+    assert texts == ["off scale: peak 1e+06 (aircraft 1, t = 0.2 s)"]
+    ax = figures.plot_field(t, np.ones((200, 3)), "y")  # nothing off scale: no note
+    assert not [x for x in ax.texts if "off scale" in x.get_text()]
