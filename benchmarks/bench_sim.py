@@ -17,7 +17,8 @@ aircraft-step, the real-time factor (simulated seconds per wall second), the slo
 log(time) vs log(N) for N >= 100 (1 means linear), the median wall time of the policy
 call alone, the median CPU time of the process per step (``time.process_time``: what the
 step costs this process, less sensitive to other load on a shared machine than the wall
-clock), the osqp-blocks / daqp ratios per N (whole step and policy call) and, for the
+clock) and its mean (which, unlike the median, includes the steps that run the RIS
+assignment, every ``chi``-th), the osqp-blocks / daqp ratios per N (whole step and policy call) and, for the
 QP policy, the steps that fell back to the gradient policy and how the QPs
 were solved (certified from the cached working set / by DAQP). ``--main-job`` also
 times ``uamopt simulate``'s flight (paper scenario, 30 s, gradient policy, lattice
@@ -72,43 +73,44 @@ def _policy(name: str, sc: Scenario):
     return _Timed(p)
 
 
-def _one(sc: Scenario, policy: str, planner: str
-         ) -> tuple[float, float, float, int, dict, int]:
+def _one(sc: Scenario, policy: str, planner: str) -> dict:
     pol = _policy(policy, sc)
     sim = Simulator(sc, policy=pol, planner=planner, seed=0)
     stamps: list[tuple[float, float]] = []
     sim.run(lambda k, _n, out=stamps: out.append((time.perf_counter(), time.process_time())))
     per_step = np.diff(np.array(stamps), axis=0)[1:]  # drop the first step (solver setup)
     extras = getattr(pol.inner, "last_extras", None) or {}
-    info = {k: extras[k] for k in ("n_warm", "n_seeded", "n_daqp") if k in extras}
-    return float(np.median(per_step[:, 0])), float(np.median(per_step[:, 1])), \
-        float(np.median(pol.times[1:-1])), int(getattr(pol.inner, "n_fallbacks", 0)), info, \
-        sim.state.n
+    return dict(
+        wall=float(np.median(per_step[:, 0])), cpu=float(np.median(per_step[:, 1])),
+        # the mean counts the steps that run the RIS assignment (every chi-th), the median
+        # does not
+        cpu_mean=float(np.mean(per_step[:, 1])), policy=float(np.median(pol.times[1:-1])),
+        fallbacks=int(getattr(pol.inner, "n_fallbacks", 0)),
+        info={k: extras[k] for k in ("n_warm", "n_seeded", "n_daqp") if k in extras},
+        n=sim.state.n)
 
 
 def bench(n: int, policies: list[str], steps: int, planner: str, repeat: int = 1) -> list[dict]:
     """Every policy at one size, interleaved within each repeat (so a change of the
     machine's other load hits all of them alike; ratios come from the same repeats)."""
     sc = scenario_for(n, steps)
-    meds: dict[str, list[float]] = {p: [] for p in policies}
-    pols: dict[str, list[float]] = {p: [] for p in policies}
-    cpus: dict[str, list[float]] = {p: [] for p in policies}
-    last: dict[str, tuple[int, dict, int]] = {}
+    runs: dict[str, list[dict]] = {p: [] for p in policies}
     for _ in range(max(1, repeat)):
         for p in policies:
-            med, cmed, pmed, fb, info, n_ac = _one(sc, p, planner)
-            meds[p].append(med)
-            cpus[p].append(cmed)
-            pols[p].append(pmed)
-            last[p] = (fb, info, n_ac)
+            runs[p].append(_one(sc, p, planner))
     rows = []
     for p in policies:
-        med = min(meds[p])
-        fb, info, n_ac = last[p]
-        rows.append(dict(n=n_ac, policy=p, planner=planner, step_s=med, step_s_repeats=meds[p],
-                         policy_s_repeats=pols[p], cpu_step_s_repeats=cpus[p],
+        rs = runs[p]
+        med = min(r["wall"] for r in rs)
+        n_ac = rs[-1]["n"]
+        rows.append(dict(n=n_ac, policy=p, planner=planner, step_s=med,
+                         step_s_repeats=[r["wall"] for r in rs],
+                         policy_s_repeats=[r["policy"] for r in rs],
+                         cpu_step_s_repeats=[r["cpu"] for r in rs],
+                         cpu_mean_step_s_repeats=[r["cpu_mean"] for r in rs],
                          us_per_aircraft_step=1e6 * med / n_ac,
-                         real_time_factor=sc.time.dt_s / med, qp_fallbacks=fb, last_step=info))
+                         real_time_factor=sc.time.dt_s / med, qp_fallbacks=rs[-1]["fallbacks"],
+                         last_step=rs[-1]["info"]))
     return rows
 
 
@@ -156,11 +158,12 @@ def main() -> None:
             rep = "/".join(f"{1e3 * t:.1f}" for t in r["step_s_repeats"])
             prep = "/".join(f"{1e3 * t:.1f}" for t in r["policy_s_repeats"])
             crep = "/".join(f"{1e3 * t:.1f}" for t in r["cpu_step_s_repeats"])
+            mrep = "/".join(f"{1e3 * t:.1f}" for t in r["cpu_mean_step_s_repeats"])
             fb = f"  fallbacks {r['qp_fallbacks']} {r['last_step']}" if "qp" in r["policy"] else ""
             print(f"{r['policy']:15s} N={r['n']:6d}  {1e3 * r['step_s']:9.2f} ms/step ({rep})  "
                   f"{r['us_per_aircraft_step']:8.2f} us/ac-step  "
                   f"real-time x{r['real_time_factor']:8.2f}  policy ms ({prep})  "
-                  f"cpu ms/step ({crep}){fb}", flush=True)
+                  f"cpu ms/step ({crep}) mean ({mrep}){fb}", flush=True)
     for policy in policies:
         if sum(r["policy"] == policy for r in rows) >= 2:
             print(f"{policy:15s} slope d log t / d log N (N >= 100): {slope(rows, policy):.2f}")
