@@ -227,7 +227,7 @@ class _Solver:
         self.st, self.s = st, s
         self.c = _Counts()
         self.status: list[Status] = []
-        self._w = np.random.default_rng(7).uniform(1.0, 2.0, size=(st.ws.shape[1],))
+        self._w: np.ndarray | None = None  # hash weights of working sets (group())
 
     def kkt(self, pat: Any, w: np.ndarray) -> Any:
         key = w.tobytes()
@@ -246,6 +246,8 @@ class _Solver:
         U = np.zeros((mg, nu))
         done = np.zeros(mg, dtype=bool)
         # 1. buckets of equal working sets: one product each
+        if self._w is None:
+            self._w = np.random.default_rng(7).uniform(1.0, 2.0, size=(self.st.ws.shape[1],))
         h = _hash(W, self._w)
         uniq, inv = np.unique(h, return_inverse=True)
         for b in range(uniq.size):

@@ -142,6 +142,13 @@ class CpfBatch:
         return int(self.pos.shape[0])
 
 
+def _nan0(a: ArrayLike) -> FloatArray:
+    """``a`` with NaN ("absent") as 0: ``np.nan_to_num`` for arrays without infinities, at
+    a fraction of its call cost (the QP policy calls it several times per step)."""
+    a = np.asarray(a, dtype=float)
+    return np.where(np.isnan(a), 0.0, a)
+
+
 def _as(a: ArrayLike | None, shape: tuple[int, ...], name: str) -> FloatArray:
     if a is None:
         return np.full(shape, np.nan)
@@ -435,29 +442,29 @@ class CpfQp:
             sref = np.asarray(batch.speed_ref, dtype=float)
             v_t = np.where(np.isfinite(sref), sref, v_t)
         a_prev = np.zeros((m, 2)) if batch.accel_prev is None else \
-            np.nan_to_num(np.asarray(batch.accel_prev, dtype=float))
+            _nan0(np.asarray(batch.accel_prev, dtype=float))
         has_f = np.isfinite(batch.front_x)
         has_r = np.isfinite(batch.rear_x)
         has_c = np.isfinite(batch.consensus_v[:, 0])
         has_g = np.isfinite(batch.goal[:, 0])
-        g_x = np.broadcast_to(np.nan_to_num(batch.goal[:, :1]), (m, n))
+        g_x = np.broadcast_to(_nan0(batch.goal[:, :1]), (m, n))
         if batch.goal_x_ref is not None:
-            g_x = np.nan_to_num(np.asarray(batch.goal_x_ref, dtype=float))
+            g_x = _nan0(np.asarray(batch.goal_x_ref, dtype=float))
         th = np.empty((m, len(self.param_names)))
         th[:, c["x0"]], th[:, c["h0"]] = batch.pos[:, 0], batch.pos[:, 1]
         th[:, c["vx0"]], th[:, c["vy0"]] = vx0, batch.vel[:, 1]
         th[:, c["h_l"]], th[:, c["v_l"]] = h_l, v_l
         th[:, c["ax_prev"]], th[:, c["ay_prev"]] = a_prev[:, 0], a_prev[:, 1]
         th[:, c["front_x"]] = np.where(has_f, batch.front_x, 0.0)
-        th[:, c["front_vx"]] = np.nan_to_num(batch.front_vx)
+        th[:, c["front_vx"]] = _nan0(batch.front_vx)
         th[:, c["d_own"]] = horizontal_safe_distance(np.maximum(vx0, 0.0), **par.safety)
         th[:, c["rear_x"]] = np.where(has_r, batch.rear_x, 0.0)
-        th[:, c["rear_vx"]] = np.nan_to_num(batch.rear_vx)
+        th[:, c["rear_vx"]] = _nan0(batch.rear_vx)
         th[:, c["d_rear"]] = horizontal_safe_distance(
             np.maximum(th[:, c["rear_vx"]], 0.0), **par.safety)
-        th[:, c["cons_vx"]] = np.nan_to_num(batch.consensus_v[:, 0])
-        th[:, c["cons_vy"]] = np.nan_to_num(batch.consensus_v[:, 1])
-        th[:, c["goal_h"]] = np.nan_to_num(batch.goal[:, 1])
+        th[:, c["cons_vx"]] = _nan0(batch.consensus_v[:, 0])
+        th[:, c["cons_vy"]] = _nan0(batch.consensus_v[:, 1])
+        th[:, c["goal_h"]] = _nan0(batch.goal[:, 1])
         th[:, c["v_t"]] = v_t
         th[:, c["goal_x"]] = g_x
         self.theta = th
@@ -639,10 +646,10 @@ class CpfQp:
         stab = (VX - c["v_t"]) ** 2 + VY**2
         layer = (H - c["h_l"][:, None]) ** 2
         gx = c["g_x"]
-        gh = np.nan_to_num(b.goal[:, 1:])
+        th, j = self.theta, self.params
+        gh = th[:, j["goal_h"], None]  # the batch's, NaN as 0 (set_step)
         goal = np.where(c["ag"], (X - gx) ** 2 + (H - gh) ** 2, 0.0)
-        cvx = np.nan_to_num(b.consensus_v[:, :1])
-        cvy = np.nan_to_num(b.consensus_v[:, 1:])
+        cvx, cvy = th[:, j["cons_vx"], None], th[:, j["cons_vy"], None]
         cons = np.where(c["ac"], (VX - cvx) ** 2 + (VY - cvy) ** 2, 0.0)
         fun = (par.w_attr * attr.sum() + par.w_stab * stab.sum() + par.w_layer * layer.sum()
                + par.w_goal * goal.sum() + par.w_cons * cons.sum()
