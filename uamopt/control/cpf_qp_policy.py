@@ -111,18 +111,21 @@ class CpfQpPolicy:
         from uamopt import backends
         from uamopt.blas import blas_threads
 
-        with blas_threads(1):  # its one BLAS call is a 13 N-long dot product (uamopt.blas)
+        # one OpenBLAS thread for the whole step: its products are small (uamopt.blas),
+        # and the model's evaluate (in backends.solve) runs outside the backend's scope
+        with blas_threads(1):
             self.model.update(self._batch(st))
-        try:
-            res = backends.solve(self.model, self.backend, self.settings)
-            # The toolkit's finalize() demotes a point whose violation exceeds 1e-6 to
-            # "infeasible"; at the policy's tolerance (1e-4) that is normal, so the point is
-            # judged by its own violation. limit_acceleration() clips what is applied anyway.
-            self.last_extras = res.extras  # how the step was solved (benchmarks read it)
-            ok = res.max_violation <= self.accept_violation and np.all(np.isfinite(res.x))
-            a = self.model.first_accelerations(res.x) if ok else None
-        except Exception:  # noqa: BLE001 - one bad step must not stop the flight
-            a = None
+            try:
+                res = backends.solve(self.model, self.backend, self.settings)
+                # The toolkit's finalize() demotes a point whose violation exceeds 1e-6 to
+                # "infeasible"; at the policy's tolerance (1e-4) that is normal, so the
+                # point is judged by its own violation. limit_acceleration() clips what is
+                # applied anyway.
+                self.last_extras = res.extras  # how the step was solved (benchmarks read it)
+                ok = res.max_violation <= self.accept_violation and np.all(np.isfinite(res.x))
+                a = self.model.first_accelerations(res.x) if ok else None
+            except Exception:  # noqa: BLE001 - one bad step must not stop the flight
+                a = None
         if a is None or not np.all(np.isfinite(a)):
             self.n_fallbacks += 1
             return self.fallback(st, fields)
