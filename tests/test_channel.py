@@ -331,3 +331,66 @@ def test_bad_scheme_and_missing_resolution_raise():
         ch.data_rate(None, (100.0, 100.0), (200.0, 200.0), p, "optimal-discrete")
     with pytest.raises(ValueError, match="shape"):
         ch.data_rate(None, (100.0, 100.0, 1.0), (200.0, 200.0), p)
+
+
+# ------------------------------------------------------------------ the rounded scheme's fast path
+def _ties(n, delta):
+    """Phase steps with some column exactly at, or one ulp off, a quantiser tie: psi u =
+    (m + 1/2) delta for a column u (the half-way point between two levels)."""
+    out = []
+    for u in (1, 2, 3, 7, n - 1):
+        for m in (-5, -1, 0, 2, 11):
+            p = -(m + 0.5) * delta / max(u, 1)
+            out += [p, np.nextafter(p, np.inf), np.nextafter(p, -np.inf)]
+    return np.array(out + [0.0, -0.0, delta, -delta, 2 * np.pi, -2 * np.pi])
+
+
+@pytest.mark.parametrize("delta", RESOLUTIONS + [2.5, 1.0, 0.7])
+@pytest.mark.parametrize("n", [1, 3, 8, 64])
+def test_rounded_phases_are_the_quantisers_bit_for_bit(delta, n):
+    psi = np.concatenate([np.random.default_rng(n).uniform(-2.6 * np.pi, 2.6 * np.pi, 3000),
+                          _ties(n, delta)])
+    ref = ch.quantize_phases(ch._optimal(psi, n), delta)  # the quantiser itself
+    got = ch._rounded_phases(psi, n, delta)
+    assert got.shape == ref.shape
+    assert np.array_equal(got, ref)
+    assert np.array_equal(ch._rounded_phases(psi.reshape(-1, 3), n, delta),
+                          ref.reshape(-1, 3, n))
+
+
+@pytest.mark.parametrize("delta", [np.pi, np.pi / 3, np.pi / 12, 2.5])
+@pytest.mark.parametrize("n", [1, 5, 32, 64])
+def test_rounded_progression_sum_equals_the_column_sum(delta, n):
+    psi = np.concatenate([np.random.default_rng(7).uniform(-2 * np.pi, 2 * np.pi, 2000),
+                          _ties(n, delta)])
+    q = ch.quantize_phases(ch._optimal(psi, n), delta)
+    cols = np.exp(1j * psi[:, None] * np.arange(n)) * np.exp(1j * q)  # one exp per column
+    ref = cols.sum(axis=-1)
+    got = ch._rounded_progression_sum(psi, n, delta)
+    # relative to the sum of magnitudes (= n): the round-off scale of both sums
+    assert np.max(np.abs(got - ref)) <= 1e-13 * n
+
+
+@pytest.mark.parametrize("spacing_over_lambda", [None, 0.3, 1.3])
+@pytest.mark.parametrize("L", [16, 1024, 4096])
+def test_link_budget_equals_the_column_form(spacing_over_lambda, L):
+    """data_rate's closed forms (continuous: L |a|; discrete: the progression sum) against
+    the column-form definition h = c + sqrt(L) sum_u a_u exp(j theta_u) (ris_sum)."""
+    lam = ChannelParams().wavelength_m
+    p = ChannelParams(n_elements=L, spacing_m=None if spacing_over_lambda is None
+                      else spacing_over_lambda * lam)
+    ris, ac = _random_geometries(np.random.default_rng(L), 400, far=False)
+    intf = Interferer()
+    a = ch.cascaded_terms(None, ris, ac, p)
+    c = ch.direct_channel(None, ac, p)
+    noise = p.noise_power_w + ch.interference_power(ris, ac, p, intf)
+    for scheme, res in [("continuous", None), ("discrete", np.pi), ("discrete", np.pi / 3),
+                        ("discrete", np.pi / 12), ("discrete", 2.5)]:
+        th = (ch.optimal_phases(None, ris, ac, p) if scheme == "continuous"
+              else ch.quantize_phases(ch.optimal_phases(None, ris, ac, p), res))
+        h = c + ch.ris_sum(a, th, L)
+        ref = p.bandwidth_hz * np.log2(1 + np.abs(h) ** 2 * p.tx_power_w / noise)
+        got = ch.data_rate(None, ris, ac, p, scheme, res, intf)
+        assert np.allclose(got, ref, rtol=1e-13, atol=0)
+        lb = ch.evaluate_link(None, ris, ac, p, scheme, res, intf)
+        assert np.allclose(np.abs(lb.amplitude), np.abs(h), rtol=1e-13, atol=0)

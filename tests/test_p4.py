@@ -171,3 +171,27 @@ def test_bad_problem_table(problem, field) -> None:
     with pytest.raises(InputError) as exc:
         formulations.build(sc, source="x.toml")
     assert exc.value.field == field and str(exc.value).startswith("x.toml: " + field)
+
+
+def test_one_point_paths_equal_the_batch_paths_bit_for_bit() -> None:
+    """evaluate, j_point and xa_on_level on one float point (the lattice's hot path) are
+    the batch computations' values on that point exactly, inside and outside the box."""
+    rng = np.random.default_rng(3)
+    for spacing in (None, 0.7):
+        ris = {} if spacing is None else {"spacing_m": spacing * 299_792_458.0 / 28e9}
+        sc = scenario.from_mapping({"schema": "uamopt.problem/1", "ris": ris})
+        for _ in range(40):
+            xr = rng.uniform(-300, 3000)
+            m = P4Model(sc, (xr, 100.0), (xr + rng.uniform(-300, 300), 200.0), 2.0,
+                        x_max_m=None if rng.random() < 0.5 else xr + 400)
+            lo, hi = m.feasible_box()
+            X = rng.uniform(lo - 2.0, hi + 2.0, (25, 2))
+            X[0] = lo
+            for x in X:
+                f, v = m.evaluate_batch(x[None, :])  # one row (a batch's layout differs)
+                assert repr(m.evaluate(x)) == repr((float(f[0]), float(v[0])))
+                assert m.j_point(float(x[0]), float(x[1])) == m.j_of(x[0], x[1])
+            for t in rng.uniform(-2.5, 2.5, 10):
+                arr = m.xa_on_level(X[:, 0], t)
+                one = np.array([m.xa_on_level(float(r), t) for r in X[:, 0]])
+                assert np.array_equal(arr, one, equal_nan=True)

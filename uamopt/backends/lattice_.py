@@ -174,7 +174,7 @@ def _closest_on_level_1(model: Any, t: float, lo: np.ndarray, hi: np.ndarray,
         r, a = r_new, a_new
         if it >= 1 and moved <= tol_m:
             break
-    xa = float(model.xa_on_level(np.array([r]), t)[0])
+    xa = model.xa_on_level(r, t)
     if not math.isfinite(xa):
         xa = a
     a = min(max(xa, la), ha)
@@ -197,16 +197,32 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
                      message="P4 infeasible: no forward move within reach and airspace",
                      extras={"certificate": "empty feasible box"})
         return res
-    jj = model.j_of(np.array([lo[0], hi[0]]), np.array([hi[1], lo[1]]))
-    j_min, j_max = float(jj[0]), float(jj[1])
+    lr, la, hr, ha = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    j_min, j_max = model.j_point(lr, ha), model.j_point(hr, la)
     xi = model.xi
-    k = np.arange(math.ceil(j_min / xi - 1e-12), math.floor(j_max / xi + 1e-12) + 1)
-    if k.size:
-        targets, cert = np.clip(k * xi, j_min, j_max), "lattice point reachable (objective 0)"
+    k = range(math.ceil(j_min / xi - 1e-12), math.floor(j_max / xi + 1e-12) + 1)
+    if len(k):
+        targets = np.array([min(max(float(i) * xi, j_min), j_max) for i in k])
+        cert = "lattice point reachable (objective 0)"
     else:
         targets, _ = exact_minimisers(model, j_min, j_max)
         cert = "no lattice point reachable: exact minimum of f over the reachable J range"
     c = model.nominal
+    if targets.size == 1:  # the usual case: one optimal curve, no capacity needed
+        t1 = float(targets[0])
+        if t1 >= j_max:
+            x = np.array([hr, la])
+        elif t1 <= j_min:
+            x = np.array([lr, ha])
+        else:
+            x = np.array(_closest_on_level_1(model, t1, lo, hi, c, int(s["max_steps"]),
+                                             float(s["tol_m"])))
+        res = Result(x=x, fun=0.0, status=Status.OPTIMAL, nit=0,
+                     solve_time_s=time.perf_counter() - t0, backend="lattice", settings=s,
+                     message=f"lattice: {cert}",
+                     extras={"certificate": cert, "J_range": (j_min, j_max), "targets_J": [t1],
+                             "n_candidates": 1, "J_target": t1})
+        return res
     # the range ends are the corners themselves (exact, no projection needed)
     top, bottom = targets >= j_max, targets <= j_min
     inner = ~(top | bottom)

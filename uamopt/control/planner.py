@@ -72,6 +72,51 @@ FloatA = NDArray[np.float64]
 IntA = NDArray[np.int64]
 
 
+def greedy_matching(a: IntA, b: IntA, score: FloatA, n: int) -> IntA:
+    """The greedy matching of the candidate pairs ``(a[j], b[j])`` (ids < ``n``): pairs
+    taken in decreasing ``score`` (ties: lower ``j`` first) while both ends are free.
+    Returns the indices ``j`` taken, in that order.
+
+    Rounds of *locally dominant* pairs (first in the order among every pair that shares
+    an end with them) first: the sequential greedy takes each of them, and what it does
+    with the rest depends only on the pairs left without their ends. In the simulator
+    one round settles nearly every pair; the few left go through the sequential loop.
+    """
+    m = a.size
+    order = np.argsort(-score, kind="stable")
+    rank = np.empty(m, dtype=np.int64)
+    rank[order] = np.arange(m)
+    alive = np.ones(m, dtype=bool)
+    taken: list[IntA] = []
+    for _ in range(4):
+        live = np.flatnonzero(alive)
+        if live.size < 64:
+            break
+        r = rank[live]
+        best_a = np.full(n, m, dtype=np.int64)
+        np.minimum.at(best_a, a[live], r)
+        best_b = np.full(n, m, dtype=np.int64)
+        np.minimum.at(best_b, b[live], r)
+        dom = live[(best_a[a[live]] == r) & (best_b[b[live]] == r)]
+        taken.append(dom)
+        used_a = np.zeros(n, dtype=bool)
+        used_a[a[dom]] = True
+        used_b = np.zeros(n, dtype=bool)
+        used_b[b[dom]] = True
+        alive[live[used_a[a[live]] | used_b[b[live]]]] = False
+    rest = order[alive[order]]
+    free_a, free_b = set(a[rest].tolist()), set(b[rest].tolist())
+    seq = []
+    for j, i_, k_ in zip(rest.tolist(), a[rest].tolist(), b[rest].tolist(), strict=True):
+        if i_ in free_a and k_ in free_b:
+            free_a.discard(i_)
+            free_b.discard(k_)
+            seq.append(j)
+    taken.append(np.asarray(seq, dtype=np.int64))
+    pick = np.concatenate(taken)
+    return pick[np.argsort(rank[pick])]
+
+
 class Planner:
     """RIS assignment + P4 goals with a named backend (``pso``, ``lattice``, ``ipopt``) or
     ``none`` (assignment and rate only, no goals)."""
@@ -149,19 +194,8 @@ class Planner:
         ii = cxs[np.clip(cand, 0, cxs.size - 1)][ok]
         score = ch.data_rate(self.bs, st.pos[ii], st.pos[kk], self.params, self.scheme,
                              self.res, self.interferer)
-        taken_c: set[int] = set()
-        taken_k: set[int] = set()
-        pairs_c, pairs_k = [], []
-        for j in np.argsort(-score, kind="stable"):  # greedy best capacity (pairs ~ 4 K)
-            i_, k_ = int(ii[j]), int(kk[j])
-            if i_ in taken_c or k_ in taken_k:
-                continue
-            taken_c.add(i_)
-            taken_k.add(k_)
-            pairs_c.append(i_)
-            pairs_k.append(k_)
-        pc = np.array(pairs_c, dtype=np.int64)
-        pk = np.array(pairs_k, dtype=np.int64)
+        pick = greedy_matching(ii, kk, score, st.n)  # greedy best capacity (pairs ~ 4 K)
+        pc, pk = ii[pick].astype(np.int64), kk[pick].astype(np.int64)
         st.server[pk] = pc
         return pc, pk
 

@@ -237,14 +237,29 @@ class P4Model:
             j *= self.j_scale
         return j
 
-    def xa_on_level(self, x_r: Any, target: float) -> np.ndarray:
-        """x_a [m] with J(x_r, x_a) = target (closed form; NaN where none exists).
+    def j_point(self, x_r: float, x_a: float) -> float:
+        """:meth:`j_of` of one point in float arithmetic (the same operations, so the
+        same value; a NumPy call on one element costs ~50 float operations)."""
+        d_bs, d_ik = x_r - self._xb, x_a - x_r
+        # np.hypot, not math.hypot: CPython's own hypot can differ from the C library's
+        # (which NumPy uses) in the last bit
+        j = d_bs / float(np.hypot(d_bs, self._dh_bs)) - d_ik / float(np.hypot(d_ik, self._dh_ra))
+        return j * self.j_scale if self.j_scale != 1.0 else j
+
+    def xa_on_level(self, x_r: Any, target: float) -> Any:
+        """x_a [m] with J(x_r, x_a) = target (closed form; NaN where none exists); a
+        float for a float ``x_r`` (float arithmetic, the same operations), else an array.
 
         J is strictly decreasing in x_a: cos phi_ik = dx / hypot(dx, dh) must equal
         c = cos phi_BS - target / scale, so ``dx = |dh| c / sqrt(1 - c^2)``.
         """
-        x_r = np.asarray(x_r, dtype=float)
         (h_r, h_a), (xb, hb) = self.heights_m, self.bs
+        if isinstance(x_r, float):
+            c1 = (x_r - xb) / float(np.hypot(x_r - xb, h_r - hb)) - target / self.j_scale
+            if not abs(c1) < 1.0:
+                return math.nan
+            return x_r + abs(h_a - h_r) * c1 / math.sqrt(1.0 - c1 * c1)
+        x_r = np.asarray(x_r, dtype=float)
         c = (x_r - xb) / np.hypot(x_r - xb, h_r - hb) - target / self.j_scale
         with np.errstate(invalid="ignore", divide="ignore"):
             dx = abs(h_a - h_r) * c / np.sqrt(1.0 - c * c)
@@ -338,8 +353,23 @@ class P4Model:
         return np.maximum(v[:, 0], v[:, 1])
 
     def evaluate(self, x: Any) -> tuple[float, float]:
-        f, v = self.evaluate_batch(np.asarray(x, dtype=float).reshape(1, 2))
-        return float(f[0]), float(v[0])
+        """(objective, max violation) at one point: :meth:`evaluate_batch`'s operations
+        on one row, with the two coordinates in float arithmetic."""
+        x = np.asarray(x, dtype=float).reshape(2)
+        r, a = float(x[0]), float(x[1])
+        if not (math.isfinite(r) and math.isfinite(a)):
+            f, v = self.evaluate_batch(x.reshape(1, 2))
+            return float(f[0]), float(v[0])
+        t = self._w_col * self.j_point(r, a)  # [n - 1, 1], as _objective_rows' one row
+        t -= np.rint(t)
+        fun = float(np.dot(self._f_weights, np.square(t, out=t))[0])
+
+        def mx(p: float, q: float) -> float:  # np.maximum's choice (ties: the first)
+            return p if p >= q else q
+        lo, hi = self._lo_all, self._hi_all
+        v0 = mx(mx(float(lo[0]) - r, r - float(hi[0])), 0.0)
+        v1 = mx(mx(float(lo[1]) - a, a - float(hi[1])), 0.0)
+        return fun, mx(v0, v1)
 
     # ---------------------------------------------------------------- capacity
     def capacity_batch(self, X: Any, scheme: str = "discrete") -> np.ndarray:

@@ -74,6 +74,7 @@ RIS aircraft passes the interferer, which is what the paper's Fig. 9(b) text des
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -271,8 +272,8 @@ def _bs(bs, params: ChannelParams) -> np.ndarray:
 
 def distance(a, b, min_distance_m: float = 1.0) -> np.ndarray:
     """Euclidean distance [m] between positions ``a`` and ``b`` ([..., 2]), clamped below."""
-    d = np.hypot(*np.moveaxis(_pos(b, "b") - _pos(a, "a"), -1, 0))
-    return np.maximum(d, min_distance_m)
+    diff = _pos(b, "b") - _pos(a, "a")
+    return np.maximum(np.hypot(diff[..., 0], diff[..., 1]), min_distance_m)
 
 
 def direction_cosine(a, b) -> np.ndarray:
@@ -426,6 +427,141 @@ def quantize_phases(theta, resolution_rad: float) -> np.ndarray:
     return np.mod(out, _TWO_PI)
 
 
+# ---------------------------------------------------------------------------------
+# the rounded scheme without [..., sqrt(L)] complex temporaries (the simulator's hot path)
+# ---------------------------------------------------------------------------------
+_CHUNK_ELEMENTS = 65_536  # columns per block: the block's float arrays stay in cache
+
+
+def _rounding_eps(flat: np.ndarray, n_columns: int, delta: float, m_levels: int) -> float | None:
+    """Half-width of the band around half-integers of ``t_u = -psi u / Delta`` in which
+    :func:`_rounded_blocks` defers to the quantiser; None: levels not uniform enough.
+
+    It bounds the difference between ``t_u`` and the quantiser's
+    ``mod(-psi u, 2 pi) / Delta`` plus a whole number of turns: round-off (~|t| 1e-16)
+    and ``2 pi / Delta - M`` per turn, with a margin of 10^3.
+    """
+    turns = float(np.max(np.abs(flat), initial=0.0)) * max(n_columns - 1, 0) / _TWO_PI + 1.0
+    eps = 1e3 * turns * (m_levels * 4.5e-16 + abs(_TWO_PI / delta - m_levels))
+    return eps if eps < 1e-3 else None
+
+
+def _rounded_blocks(psi, n_columns: int, resolution_rad: float):
+    """Yield ``(rows, r)`` over blocks of the flattened batch: ``r`` [rows, n] integers
+    with ``r mod M`` the index of the level that ``quantize_phases(theta*(psi))`` gives
+    every column, bit for bit.
+
+    Why not the quantiser: it works on ``mod(-psi u, 2 pi)`` with five float passes and a
+    float ``mod`` per column (60 ms for 5000 pairs at L = 4096). With uniform levels
+    (``2 pi / Delta`` an integer, the paper's resolutions) the nearest level of
+    ``theta*_u`` is ``round(t_u) mod M`` with ``t_u = -psi u / Delta``, except within
+    :func:`_rounding_eps` of a half-integer (a tie or near-tie of the quantiser, where
+    its round-off decides): rows holding such a column, and every row when the levels
+    are not uniform, get the quantiser's own levels.
+    """
+    delta = float(resolution_rad)
+    m_levels = _n_levels(delta)
+    flat = np.asarray(psi, dtype=float).reshape(-1)
+    eps = _rounding_eps(flat, n_columns, delta, m_levels)
+    u = np.arange(n_columns, dtype=float)
+    step = max(1, _CHUNK_ELEMENTS // max(n_columns, 1))
+    for s in range(0, flat.size, step):
+        rows = slice(s, min(s + step, flat.size))
+        block = flat[rows]
+        if eps is None:
+            redo = np.arange(block.size)
+            r = np.empty((block.size, n_columns), dtype=np.intp)
+        else:
+            t = (block * (-1.0 / delta))[:, None] * u
+            rf = np.rint(t)
+            np.subtract(t, rf, out=t)
+            np.abs(t, out=t)
+            redo = np.flatnonzero(t.max(axis=-1, initial=0.0) > 0.5 - eps)
+            r = rf.astype(np.intp)
+        if redo.size:
+            th = quantize_phases(_optimal(block[redo], n_columns), delta)
+            r[redo] = np.rint(th / delta).astype(np.intp) % m_levels
+        yield rows, r
+
+
+def _rounded_phases(psi, n_columns: int, resolution_rad: float) -> np.ndarray:
+    """``quantize_phases(theta*(psi), Delta)`` [..., n], bit for bit, by
+    :func:`_rounded_blocks`."""
+    psi = np.asarray(psi, dtype=float)
+    levels = phase_levels(resolution_rad)
+    out = np.empty((psi.size, n_columns))
+    for rows, r in _rounded_blocks(psi, n_columns, resolution_rad):
+        out[rows] = levels[r % levels.size]
+    return out.reshape(psi.shape + (n_columns,))
+
+
+def _rounded_progression_sum(psi, n_columns: int, resolution_rad: float) -> np.ndarray:
+    """``sum_u exp(j psi u) exp(j q_u)`` [batch], ``q`` the rounded theta* (the RIS sum
+    of the ``discrete`` scheme per unit cascaded magnitude and column multiplicity).
+
+    ``exp(j psi u)`` is not evaluated per column: with ``u = b a + c`` (``b`` about
+    ``sqrt(n)``) it is ``exp(j b psi)^a exp(j psi)^c``, powers by running products of one
+    ``exp`` each, so the sum is one batched ``[a, b] @ [b]`` product of the level
+    phasors. Round-off: about ``2 b`` ulp per term against 0.5 ulp for one ``exp`` per
+    column, i.e. below 1e-14 relative at n = 64 (checked against the column sum in the
+    tests).
+    """
+    psi = np.asarray(psi, dtype=float)
+    flat = psi.reshape(-1)
+    n = n_columns
+    nb = math.isqrt(max(n - 1, 0)) + 1
+    na = -(-n // nb)
+    _n_levels(float(resolution_rad))  # validates the resolution
+    # integers r of _rounded_blocks index a periodic copy of the phasors shifted by `off`
+    turns = int(float(np.max(np.abs(flat), initial=0.0)) * max(n - 1, 0)
+                / float(resolution_rad)) + 2
+    table, off = _phasor_table(float(resolution_rad), 1 << turns.bit_length())
+    pad = na * nb - n
+    out = np.empty(flat.size, dtype=complex)
+    fine = _powers(_unit(flat), nb)[:, :, None]
+    coarse = _powers(_unit(nb * flat), na)
+    for rows, r in _rounded_blocks(flat, n, resolution_rad):
+        r += off
+        if pad:
+            r = np.concatenate([r, np.full((r.shape[0], pad), table.size - 1)], axis=1)
+        e = np.take(table, r).reshape(-1, na, nb)
+        out[rows] = np.einsum("pa,pa->p", (e @ fine[rows])[:, :, 0], coarse[rows])
+    return out.reshape(psi.shape)
+
+
+@functools.lru_cache(maxsize=64)
+def _phasor_table(resolution_rad: float, turns: int) -> tuple[np.ndarray, int]:
+    """``exp(j m Delta)`` for ``m = -off .. off + M - 1`` (periodic in M), a trailing 0
+    (the padding column), and ``off``, a multiple of M above ``turns`` (read-only, cached:
+    the table depends on the resolution and the batch's largest phase step only)."""
+    m_levels = _n_levels(resolution_rad)
+    reps = -(-turns // m_levels) + 1
+    table = np.append(np.tile(np.exp(1j * phase_levels(resolution_rad)), 2 * reps + 1), 0.0)
+    table.flags.writeable = False
+    return table, reps * m_levels
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    """``exp(j x)`` for real ``x`` from cos and sin (a quarter of complex ``exp``'s time)."""
+    out = np.empty(x.shape, dtype=complex)
+    out.real = np.cos(x)
+    out.imag = np.sin(x)
+    return out
+
+
+def _powers(z: np.ndarray, k: int) -> np.ndarray:
+    """``[1, z, z^2, ..., z^(k-1)]`` [P, k] by doubling (log2 k products of blocks)."""
+    out = np.empty((z.size, k), dtype=complex)
+    out[:, 0] = 1.0
+    zp, have = z, 1  # zp = z^have
+    while have < k:
+        m = min(have, k - have)
+        np.multiply(out[:, :m], zp[:, None], out=out[:, have:have + m])
+        have += m
+        if have < k:
+            zp = zp * zp if m == have // 2 else out[:, have - 1] * z
+    return out
+
 def fixed_phases(shape_or_terms, params: ChannelParams) -> np.ndarray:
     """Theta = 0 in column form: zeros of shape batch + (sqrt(L),).
 
@@ -549,14 +685,21 @@ def scheme_phases(
 class _Geometry:
     """What every scheme and the link budget need of one batch of geometries, computed once."""
 
+    mag: np.ndarray  # per-element cascaded magnitude, batch shape
     psi: np.ndarray  # per-column phase step of the cascaded terms [rad], batch shape
-    a: np.ndarray  # cascaded terms, column form [..., sqrt(L)]
     c: np.ndarray  # direct amplitude h_BS,k, batch shape
+    n_columns: int
 
     @classmethod
     def of(cls, bs, ris, ac_k, params: ChannelParams) -> _Geometry:
         mag, psi = _progression(bs, ris, ac_k, params)
-        return cls(psi, _cascaded(mag, psi, params.n_columns), direct_channel(bs, ac_k, params))
+        return cls(mag, psi, direct_channel(bs, ac_k, params), params.n_columns)
+
+    @functools.cached_property
+    def a(self) -> np.ndarray:
+        """Cascaded terms, column form [..., sqrt(L)]: only the schemes that need the
+        columns (``fixed``, ``optimal-discrete``, phases given) build them."""
+        return _cascaded(self.mag, self.psi, self.n_columns)
 
 
 def _scheme_phases(
@@ -565,12 +708,12 @@ def _scheme_phases(
     if scheme == "continuous":
         return _optimal(g.psi, params.n_columns)
     if scheme == "fixed":
-        return fixed_phases(np.broadcast_shapes(g.a.shape[:-1], np.shape(g.c)), params)
+        return fixed_phases(np.broadcast_shapes(np.shape(g.mag), np.shape(g.c)), params)
     if scheme in ("discrete", "optimal-discrete"):
         if resolution_rad is None:
             raise ValueError(f"scheme {scheme!r} needs resolution_rad")
         if scheme == "discrete":
-            return quantize_phases(_optimal(g.psi, params.n_columns), resolution_rad)
+            return _rounded_phases(g.psi, params.n_columns, resolution_rad)
         theta, _ = max_abs_discrete_sum(
             g.c, g.a, phase_levels(resolution_rad), weights=params.n_columns
         )
@@ -620,6 +763,23 @@ def evaluate_link(
     )
 
 
+def _ris_amplitude(
+    g: _Geometry, params: ChannelParams, scheme: str, resolution_rad: float | None
+) -> np.ndarray:
+    """RIS contribution ``h_BS,i^H Theta h_i,k`` [batch] with the scheme's phases.
+
+    ``continuous``: theta* makes every cascaded term real positive, so the sum is
+    ``L |a|`` (no columns). ``discrete``: the rounded levels and the progression sum of
+    :func:`_progression_sum` (no ``[..., sqrt(L)]`` phases). Others: :func:`ris_sum`.
+    """
+    n = params.n_columns
+    if scheme == "continuous":
+        return (params.n_elements * g.mag).astype(complex)
+    if scheme == "discrete" and resolution_rad is not None:
+        return (n * g.mag) * _rounded_progression_sum(g.psi, n, resolution_rad)
+    return ris_sum(g.a, _scheme_phases(g, params, scheme, resolution_rad), params.n_elements)
+
+
 def _link_budget(
     g: _Geometry,
     interf: np.ndarray,
@@ -627,8 +787,7 @@ def _link_budget(
     scheme: str,
     resolution_rad: float | None,
 ) -> LinkBudget:
-    theta = _scheme_phases(g, params, scheme, resolution_rad)
-    h = g.c + ris_sum(g.a, theta, params.n_elements)
+    h = g.c + _ris_amplitude(g, params, scheme, resolution_rad)
     sig = np.abs(h) ** 2 * params.tx_power_w
     sig, interf = np.broadcast_arrays(sig, interf)
     sinr = sig / (params.noise_power_w + interf)
