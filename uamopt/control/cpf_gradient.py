@@ -135,12 +135,14 @@ def window_velocity_sums(x: FloatA, vel: FloatA, key: NDArray[np.int64],
     cs = comb[order]
     lo = np.searchsorted(cs, cs - range_m, side="left")
     hi = np.searchsorted(cs, cs + range_m, side="right")
-    vs = vel[order]
-    pref = np.vstack([np.zeros((1, 2)), np.cumsum(vs, axis=0)])
     cnt = np.empty(n, dtype=np.int64)
     tot = np.empty((n, 2))
     cnt[order] = hi - lo - 1  # exclude self
-    tot[order] = pref[hi] - pref[lo] - vs
+    pref = np.zeros(n + 1)
+    for d in (0, 1):  # per component: 1-D gathers are several times faster than row gathers
+        vs = vel[:, d][order]
+        np.cumsum(vs, out=pref[1:])
+        tot[order, d] = pref[hi] - pref[lo] - vs
     return cnt, tot
 
 
@@ -185,18 +187,20 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
     d_r = np.where(has_r, x - x[np.maximum(rear, 0)], np.inf)
     ds_r = np.where(has_r, ds[np.maximum(rear, 0)], 0.0)  # rear pair judged by the rear's d_safe
 
-    values = np.zeros((n, 5))
-    grad = np.zeros((n, 5, 2))
+    # stored field-major ([5, N], [5, 2, N]: every column written is contiguous) and
+    # handed out as the [N, 5] / [N, 5, 2] views FieldEval documents
+    values_t = np.zeros((5, n))
+    grad_t = np.zeros((5, 2, n))
     # attractive: chase the aircraft ahead down to d_safe; d = x_pre - x_i, dd/dx_i = -1
     att = has_f & (d_f >= ds)
     e = np.where(att, d_f - ds, 0.0)
-    values[:, 0] = e * e
-    grad[:, 0, 0] = -2.0 * e
+    values_t[0] = e * e
+    grad_t[0, 0] = -2.0 * e
     # stable (velocity field)
     vref = speeds[np.clip(layer, 0, speeds.size - 1)]
     ex, ey = vel[:, 0] - vref, vel[:, 1]
-    values[:, 1] = ex * ex + ey * ey
-    grad[:, 1, 0], grad[:, 1, 1] = 2.0 * ex, 2.0 * ey
+    values_t[1] = ex * ex + ey * ey
+    grad_t[1, 0], grad_t[1, 1] = 2.0 * ex, 2.0 * ey
     # repulsive: ahead (dd/dx_i = -1) and behind (dd/dx_i = +1)
     rf = has_f & (d_f < ds)
     dfc = np.maximum(np.where(rf, d_f, 1.0), _D_MIN_M)
@@ -204,25 +208,27 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
     rr = has_r & (d_r < ds_r)
     drc = np.maximum(np.where(rr, d_r, 1.0), _D_MIN_M)
     u_r = np.where(rr, 1.0 / drc - 1.0 / np.where(rr, ds_r, 1.0), 0.0)
-    values[:, 2] = u_f * u_f + u_r * u_r
+    values_t[2] = u_f * u_f + u_r * u_r
     # d/dx_i (1/d - 1/ds)^2 = 2 u * (-1/d^2) * dd/dx_i
-    grad[:, 2, 0] = 2.0 * u_f / (dfc * dfc) - 2.0 * u_r / (drc * drc)
+    grad_t[2, 0] = 2.0 * u_f / (dfc * dfc) - 2.0 * u_r / (drc * drc)
     # layer: nearest layer height
     hm = heights[layer_of_height(h, heights)]
-    values[:, 3] = (h - hm) ** 2
-    grad[:, 3, 1] = 2.0 * (h - hm)
+    values_t[3] = (h - hm) ** 2
+    grad_t[3, 1] = 2.0 * (h - hm)
     # goal
     g_ok = np.all(np.isfinite(goal), axis=1)
-    dg = np.where(g_ok[:, None], pos - np.where(g_ok[:, None], goal, 0.0), 0.0)
-    values[:, 4] = np.sum(dg * dg, axis=1)
-    grad[:, 4, :] = 2.0 * dg
+    dgx = np.where(g_ok, x - np.where(g_ok, goal[:, 0], 0.0), 0.0)
+    dgh = np.where(g_ok, h - np.where(g_ok, goal[:, 1], 0.0), 0.0)
+    values_t[4] = dgx * dgx + dgh * dgh
+    grad_t[4, 0], grad_t[4, 1] = 2.0 * dgx, 2.0 * dgh
 
     off = ~in_layer
-    values[off] = 0.0
-    grad[off] = 0.0
+    values_t[:, off] = 0.0
+    grad_t[:, :, off] = 0.0
+    values, grad = values_t.T, grad_t.transpose(2, 0, 1)
     cons = consensus_acceleration(x, vel, key, c.consensus_range_m, c.consensus_gain)
     cons[off] = 0.0
-    accel = -np.einsum("k,nkd->nd", w, grad) + cons
+    accel = -_weighted_sum(w, grad) + cons
     goal_force = None
     if reference is not None:
         r_x, r_v, r_a = (np.asarray(a_, dtype=float) for a_ in reference)
@@ -237,6 +243,18 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
         accel[has_ref, 0] = goal_force[has_ref, 0] - w[2] * grad[has_ref, 2, 0]
     return FieldEval(values=values, grad=grad, weights=w, consensus=cons, accel=accel, d_safe=ds,
                      goal_force=goal_force)
+
+
+def _weighted_sum(w: FloatA, grad: FloatA) -> FloatA:
+    """``einsum("k,nkd->nd", w, grad)`` [N, 2] bit for bit (einsum adds the products in
+    order from 0.0) without its overhead: along x the layer field has no gradient, along
+    h the attractive and repulsive ones (exact zeros: adding them changes no sum that
+    starts from 0.0)."""
+    out = np.empty((grad.shape[0], 2))
+    out[:, 0] = 0.0 + w[0] * grad[:, 0, 0] + w[1] * grad[:, 1, 0] + w[2] * grad[:, 2, 0] \
+        + w[4] * grad[:, 4, 0]
+    out[:, 1] = 0.0 + w[1] * grad[:, 1, 1] + w[3] * grad[:, 3, 1] + w[4] * grad[:, 4, 1]
+    return out
 
 
 def total_potential(pos: FloatA, vel: FloatA, layer, in_layer, goal, scenario,
@@ -255,11 +273,26 @@ def limit_acceleration(accel: FloatA, vel: FloatA, dt: float, a_max: float,
     scaled into the a_max disc, which keeps the next velocity admissible because the
     set is convex and contains ``v``.
     """
-    v_next = vel + accel * dt
-    v_next[:, 0] = np.maximum(v_next[:, 0], 0.0)
-    v_next = clip_norm(v_next, v_max)
-    a = (v_next - vel) / dt
-    return clip_norm(a, a_max)
+    # clip_norm's operations written per component (the simulator's per-step hot path:
+    # [N, 2] row operations cost several times the two 1-D ones)
+    for lim in (a_max, v_max):
+        if not lim >= 0.0:
+            raise ValueError("max_norm must be >= 0 and not NaN")
+    vx = np.maximum(vel[:, 0] + accel[:, 0] * dt, 0.0)
+    vy = vel[:, 1] + accel[:, 1] * dt
+    s = _clip_scale(vx, vy, v_max)
+    ax, ay = (vx * s - vel[:, 0]) / dt, (vy * s - vel[:, 1]) / dt
+    s = _clip_scale(ax, ay, a_max)
+    out = np.empty(accel.shape)
+    out[:, 0], out[:, 1] = ax * s, ay * s
+    return out
+
+
+def _clip_scale(x: FloatA, y: FloatA, m: float) -> FloatA:
+    """:func:`~uamopt.physics.kinematics.clip_norm`'s factor for the rows (x, y)."""
+    n = np.sqrt(x * x + y * y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(n > m, m / np.where(n > 0.0, n, 1.0), 1.0)
 
 
 class CpfGradientPolicy:

@@ -430,68 +430,116 @@ def quantize_phases(theta, resolution_rad: float) -> np.ndarray:
 # ---------------------------------------------------------------------------------
 # the rounded scheme without [..., sqrt(L)] complex temporaries (the simulator's hot path)
 # ---------------------------------------------------------------------------------
-_CHUNK_ELEMENTS = 65_536  # columns per block: the block's float arrays stay in cache
+_CHUNK_ELEMENTS = 32_768  # columns per block: the block's arrays stay in the L2 cache
 
 
 def _rounding_eps(flat: np.ndarray, n_columns: int, delta: float, m_levels: int) -> float | None:
-    """Half-width of the band around half-integers of ``t_u = -psi u / Delta`` in which
+    """Half-width (in units of Delta) of the band around the quantiser's ties in which
     :func:`_rounded_blocks` defers to the quantiser; None: levels not uniform enough.
 
-    It bounds the difference between ``t_u`` and the quantiser's
-    ``mod(-psi u, 2 pi) / Delta`` plus a whole number of turns: round-off (~|t| 1e-16)
-    and ``2 pi / Delta - M`` per turn, with a margin of 10^3.
+    It bounds the difference between ``t_u = -psi u / Delta`` and the quantiser's
+    ``mod(-psi u, 2 pi) / Delta`` plus a whole number of turns (round-off, ~|t| 1e-16,
+    and ``2 pi / Delta - M`` per turn), with a margin of 10^3.
     """
     turns = float(np.max(np.abs(flat), initial=0.0)) * max(n_columns - 1, 0) / _TWO_PI + 1.0
     eps = 1e3 * turns * (m_levels * 4.5e-16 + abs(_TWO_PI / delta - m_levels))
     return eps if eps < 1e-3 else None
 
 
-def _rounded_blocks(psi, n_columns: int, resolution_rad: float):
-    """Yield ``(rows, r)`` over blocks of the flattened batch: ``r`` [rows, n] integers
-    with ``r mod M`` the index of the level that ``quantize_phases(theta*(psi))`` gives
-    every column, bit for bit.
+@functools.lru_cache(maxsize=8)
+def _half_fractions(n_columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct points ``(k + 1/2) / u`` in (0, 1) for the columns u = 1..n-1, sorted,
+    each with its smallest u: where ``y u`` is a half-integer (read-only, cached)."""
+    u = np.repeat(np.arange(1, max(n_columns, 1), dtype=float), np.arange(1, max(n_columns, 1)))
+    k = np.arange(u.size) - np.repeat(np.cumsum(np.arange(max(n_columns - 1, 0))),
+                                      np.arange(1, max(n_columns, 1)))
+    f = (k + 0.5) / u
+    order = np.lexsort((u, f))
+    f, u = f[order], u[order]
+    first = np.ones(f.size, dtype=bool)
+    first[1:] = f[1:] != f[:-1]
+    f, u = f[first], u[first]
+    f.flags.writeable = u.flags.writeable = False
+    return f, u
+
+
+def _near_ties(y: np.ndarray, n_columns: int, tol: float) -> np.ndarray:
+    """Rows whose ``y u`` (u = 1..n-1) comes within ``tol`` of a half-integer.
+
+    With ``z = y - floor(y)`` that is ``|z - (k + 1/2)/u| <= tol / u`` for a point of
+    :func:`_half_fractions`; the points are at least 1/(2 n)^2 apart, so only the two
+    around ``z`` can be that close. O(rows log n) instead of a pass over the columns.
+    """
+    f, u = _half_fractions(n_columns)
+    if f.size == 0:
+        return np.zeros(y.size, dtype=bool)
+    z = y - np.floor(y)
+    j = np.searchsorted(f, z)
+    near = np.zeros(y.size, dtype=bool)
+    for jj in (np.maximum(j - 1, 0), np.minimum(j, f.size - 1)):
+        near |= np.abs(z - f[jj]) * u[jj] <= tol + 1e-15 * u[jj]
+    return near
+
+
+def _rounded_blocks(flat: np.ndarray, n_columns: int, resolution_rad: float, off: int):
+    """Yield ``(rows, r)`` over blocks of ``flat`` (phase steps psi, 1-D): ``r`` [rows, n]
+    integers, ``r - off`` congruent mod M to the index of the level that
+    ``quantize_phases(theta*(psi))`` gives every column, bit for bit (``off``: a
+    multiple of M above ``max |psi| (n - 1) / Delta + 1``, so that ``r >= 0``).
 
     Why not the quantiser: it works on ``mod(-psi u, 2 pi)`` with five float passes and a
     float ``mod`` per column (60 ms for 5000 pairs at L = 4096). With uniform levels
     (``2 pi / Delta`` an integer, the paper's resolutions) the nearest level of
-    ``theta*_u`` is ``round(t_u) mod M`` with ``t_u = -psi u / Delta``, except within
+    ``theta*_u`` is ``round(t_u) mod M`` with ``t_u = -psi u / Delta``, here
+    ``int(t_u + off + 1/2)`` (two passes and a conversion), except within
     :func:`_rounding_eps` of a half-integer (a tie or near-tie of the quantiser, where
-    its round-off decides): rows holding such a column, and every row when the levels
-    are not uniform, get the quantiser's own levels.
+    its round-off decides): rows with such a column (:func:`_near_ties`), and every row
+    when the levels are not uniform, get the quantiser's own levels.
     """
     delta = float(resolution_rad)
     m_levels = _n_levels(delta)
-    flat = np.asarray(psi, dtype=float).reshape(-1)
     eps = _rounding_eps(flat, n_columns, delta, m_levels)
+    y = flat * (-1.0 / delta)
+    if eps is None:
+        redo_all = np.ones(flat.size, dtype=bool)
+    else:
+        # plus the fast path's own round-off: t + off + 1/2 is rounded once more
+        t_max = float(np.max(np.abs(y), initial=0.0)) * max(n_columns - 1, 0)
+        redo_all = _near_ties(y, n_columns, eps + 1e-15 * (off + t_max + 1.0))
     u = np.arange(n_columns, dtype=float)
+    shift = off + 0.5
     step = max(1, _CHUNK_ELEMENTS // max(n_columns, 1))
     for s in range(0, flat.size, step):
         rows = slice(s, min(s + step, flat.size))
-        block = flat[rows]
-        if eps is None:
-            redo = np.arange(block.size)
-            r = np.empty((block.size, n_columns), dtype=np.intp)
-        else:
-            t = (block * (-1.0 / delta))[:, None] * u
-            rf = np.rint(t)
-            np.subtract(t, rf, out=t)
-            np.abs(t, out=t)
-            redo = np.flatnonzero(t.max(axis=-1, initial=0.0) > 0.5 - eps)
-            r = rf.astype(np.intp)
+        t = y[rows][:, None] * u
+        t += shift
+        r = t.astype(np.intp)  # = floor(t_u + 1/2) + off: t + off + 1/2 > 0
+        redo = np.flatnonzero(redo_all[rows])
         if redo.size:
-            th = quantize_phases(_optimal(block[redo], n_columns), delta)
-            r[redo] = np.rint(th / delta).astype(np.intp) % m_levels
+            th = quantize_phases(_optimal(flat[rows][redo], n_columns), delta)
+            r[redo] = np.rint(th / delta).astype(np.intp) % m_levels + off
         yield rows, r
+
+
+def _level_offset(flat: np.ndarray, n_columns: int, resolution_rad: float) -> int:
+    """A turn count above ``max |psi| (n - 1) / Delta + 1``, rounded up to a power of two
+    (so that :func:`_phasor_table` is mostly found in its cache)."""
+    turns = int(float(np.max(np.abs(flat), initial=0.0)) * max(n_columns - 1, 0)
+                / float(resolution_rad)) + 2
+    return 1 << turns.bit_length()
 
 
 def _rounded_phases(psi, n_columns: int, resolution_rad: float) -> np.ndarray:
     """``quantize_phases(theta*(psi), Delta)`` [..., n], bit for bit, by
     :func:`_rounded_blocks`."""
     psi = np.asarray(psi, dtype=float)
+    flat = psi.reshape(-1)
     levels = phase_levels(resolution_rad)
-    out = np.empty((psi.size, n_columns))
-    for rows, r in _rounded_blocks(psi, n_columns, resolution_rad):
-        out[rows] = levels[r % levels.size]
+    m_levels = levels.size
+    off = -(-_level_offset(flat, n_columns, resolution_rad) // m_levels) * m_levels
+    out = np.empty((flat.size, n_columns))
+    for rows, r in _rounded_blocks(flat, n_columns, resolution_rad, off):
+        out[rows] = levels[(r - off) % m_levels]
     return out.reshape(psi.shape + (n_columns,))
 
 
@@ -512,20 +560,17 @@ def _rounded_progression_sum(psi, n_columns: int, resolution_rad: float) -> np.n
     nb = math.isqrt(max(n - 1, 0)) + 1
     na = -(-n // nb)
     _n_levels(float(resolution_rad))  # validates the resolution
-    # integers r of _rounded_blocks index a periodic copy of the phasors shifted by `off`
-    turns = int(float(np.max(np.abs(flat), initial=0.0)) * max(n - 1, 0)
-                / float(resolution_rad)) + 2
-    table, off = _phasor_table(float(resolution_rad), 1 << turns.bit_length())
+    # the integers r of _rounded_blocks index a periodic copy of the level phasors
+    table, off = _phasor_table(float(resolution_rad), _level_offset(flat, n, resolution_rad))
     pad = na * nb - n
     out = np.empty(flat.size, dtype=complex)
-    fine = _powers(_unit(flat), nb)[:, :, None]
-    coarse = _powers(_unit(nb * flat), na)
-    for rows, r in _rounded_blocks(flat, n, resolution_rad):
-        r += off
+    for rows, r in _rounded_blocks(flat, n, resolution_rad, off):
         if pad:
             r = np.concatenate([r, np.full((r.shape[0], pad), table.size - 1)], axis=1)
         e = np.take(table, r).reshape(-1, na, nb)
-        out[rows] = np.einsum("pa,pa->p", (e @ fine[rows])[:, :, 0], coarse[rows])
+        z = flat[rows]  # the powers block by block too: everything stays in cache
+        fine = _powers(_unit(z), nb)[:, :, None]
+        out[rows] = np.einsum("pa,pa->p", (e @ fine)[:, :, 0], _powers(_unit(nb * z), na))
     return out.reshape(psi.shape)
 
 
@@ -550,17 +595,18 @@ def _unit(x: np.ndarray) -> np.ndarray:
 
 
 def _powers(z: np.ndarray, k: int) -> np.ndarray:
-    """``[1, z, z^2, ..., z^(k-1)]`` [P, k] by doubling (log2 k products of blocks)."""
-    out = np.empty((z.size, k), dtype=complex)
-    out[:, 0] = 1.0
+    """``[1, z, z^2, ..., z^(k-1)]`` [P, k] by doubling (log2 k products of blocks, each
+    on whole contiguous rows of the transposed layout)."""
+    out = np.empty((k, z.size), dtype=complex)
+    out[0] = 1.0
     zp, have = z, 1  # zp = z^have
     while have < k:
         m = min(have, k - have)
-        np.multiply(out[:, :m], zp[:, None], out=out[:, have:have + m])
+        np.multiply(out[:m], zp, out=out[have:have + m])
         have += m
         if have < k:
-            zp = zp * zp if m == have // 2 else out[:, have - 1] * z
-    return out
+            zp = zp * zp if m == have // 2 else out[have - 1] * z
+    return out.T
 
 def fixed_phases(shape_or_terms, params: ChannelParams) -> np.ndarray:
     """Theta = 0 in column form: zeros of shape batch + (sqrt(L),).
