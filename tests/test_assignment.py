@@ -223,7 +223,7 @@ def test_switching_command_writes_and_rejects(tmp_path):
     out = tmp_path / "sw"
     assert run_switching(src, out, every_s=2.0, quick=True) == 0
     rows = list(csv.DictReader(open(out / "decisions.csv")))
-    assert rows and all(r["milp_status"] == "0" for r in rows)
+    assert rows and all(r["milp_status"] == "optimal" for r in rows)
     s = json.loads((out / "summary.json").read_text())["summary"]
     assert s["n_states"] == len(rows)
     # realised conflict time of the candidates' pairs is observed for every policy

@@ -113,3 +113,17 @@ def test_worst_status() -> None:
     assert backends.worst([Status.ITERATION_LIMIT, Status.NUMERICAL_ERROR]) \
         is Status.NUMERICAL_ERROR
     assert set(backends.SEVERITY) == set(Status)
+
+
+def test_study_outcomes_are_status_values() -> None:
+    """A study kind that evaluates is EVALUATED ('ok'), a case that raises CRASHED
+    ('crashed'): the values the result files always held, now Status members."""
+    from uamopt.study.cases import Case
+    from uamopt.study.kinds import CRASHED, run_case
+
+    assert Status("ok") is Status.EVALUATED and Status.EVALUATED.success
+    assert Status(CRASHED) is Status.CRASHED and not Status.CRASHED.success
+    bad = Case(kind="solve", instance="<none>", scenario={"nope": 1}, grid=(), seed=0,
+               backend="lattice", repeat=0, settings={}, case_id="x")
+    rec = run_case(bad)
+    assert rec["status"] == Status.CRASHED.value and rec["success"] is False

@@ -14,6 +14,7 @@ from uamopt import scenario as scenario_mod
 from uamopt.cli import app
 from uamopt.cli.slots import run_per_slot
 from uamopt.formulations.cpf_qp import CpfQp, make_batch
+from uamopt.result import Status
 from uamopt.study import per_slot as ps
 
 P4_BACKENDS = ["pso", "lattice", "ipopt"]
@@ -47,8 +48,10 @@ def test_rows_cover_every_slot(flight) -> None:
     assert {k[0] for k in p4} == set(range(n_large))
     cpf_steps = sorted({r["step"] for r in rows if r["kind"] == "cpf"})
     assert cpf_steps == list(range(sc.time.n_steps + 1))
+    statuses = {s.value for s in Status}
     for r in rows:
         assert set(ps.COLUMNS) <= set(r)
+        assert r["status"] in statuses, r["status"]  # studies write only Status values
         assert r["deadline_s"] == (sc.time.chi * sc.time.dt_s if r["kind"] == "p4"
                                    else sc.time.dt_s)
 

@@ -18,7 +18,8 @@ FEAS_TOL = 1e-6
 
 
 class Status(enum.Enum):
-    """Backend-independent outcome. Each backend maps its own codes onto these."""
+    """Backend-independent outcome. Each backend maps its own codes onto these; studies
+    write only these values (``EVALUATED`` and ``CRASHED`` are theirs)."""
 
     OPTIMAL = "optimal"  # certified: convex problem, or an exact method (lattice)
     LOCALLY_OPTIMAL = "locally_optimal"  # local optimality conditions hold (IPOPT on an NLP)
@@ -29,6 +30,8 @@ class Status(enum.Enum):
     UNBOUNDED = "unbounded"
     NUMERICAL_ERROR = "numerical_error"
     ERROR = "error"
+    EVALUATED = "ok"  # a computation with nothing to optimise ran (study kinds channel, simulate)
+    CRASHED = "crashed"  # the code raised (a study case, a per-slot backend call)
 
     @property
     def message(self) -> str:
@@ -36,7 +39,8 @@ class Status(enum.Enum):
 
     @property
     def success(self) -> bool:
-        return self in (Status.OPTIMAL, Status.LOCALLY_OPTIMAL, Status.FEASIBLE)
+        return self in (Status.OPTIMAL, Status.LOCALLY_OPTIMAL, Status.FEASIBLE,
+                        Status.EVALUATED)
 
 
 _MESSAGES = {
@@ -50,6 +54,8 @@ _MESSAGES = {
     Status.UNBOUNDED: "the problem is unbounded",
     Status.NUMERICAL_ERROR: "the solver hit a numerical difficulty",
     Status.ERROR: "the solver failed",
+    Status.EVALUATED: "computed (an evaluation, nothing to certify)",
+    Status.CRASHED: "the code raised an exception",
 }
 
 

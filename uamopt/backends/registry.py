@@ -60,9 +60,9 @@ class Backend:
 
 
 #: Outcomes from worst to best: a batch's status is the worst of its parts'.
-SEVERITY = (Status.ERROR, Status.NUMERICAL_ERROR, Status.INFEASIBLE, Status.UNBOUNDED,
+SEVERITY = (Status.CRASHED, Status.ERROR, Status.NUMERICAL_ERROR, Status.INFEASIBLE, Status.UNBOUNDED,
             Status.TIME_LIMIT, Status.ITERATION_LIMIT, Status.FEASIBLE,
-            Status.LOCALLY_OPTIMAL, Status.OPTIMAL)
+            Status.LOCALLY_OPTIMAL, Status.EVALUATED, Status.OPTIMAL)
 
 
 def worst(statuses: Iterable[Status], default: Status = Status.OPTIMAL) -> Status:

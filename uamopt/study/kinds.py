@@ -10,10 +10,11 @@ from collections.abc import Callable
 from typing import Any
 
 from uamopt.io import mbps
+from uamopt.result import Status
 from uamopt.study.cases import Case
 
 CASE_SCHEMA = "uamopt.study-case/1"
-CRASHED = "crashed"
+CRASHED = Status.CRASHED.value
 # Columns that measure the machine, not the result: they differ between two runs.
 TIMING_COLUMNS = ("solve_time_s", "wall_time_s")
 RESULT_COLUMNS = ("status", "success", "fun", "max_violation", "solve_time_s", "wall_time_s",
@@ -81,7 +82,8 @@ def _channel(sc: Any, case: Case) -> dict[str, Any]:
     res = sc.ris.resolution_rad if scheme in ("discrete", "optimal-discrete") else None
     rate = data_rate(None, ris_xy, ac_xy, channel_params(sc), scheme, res, interferer(sc))
     r = mbps(rate)
-    return {"status": "ok", "success": True, "solve_time_s": time.perf_counter() - t0,
+    return {"status": Status.EVALUATED.value, "success": True,
+            "solve_time_s": time.perf_counter() - t0,
             "metrics": {"mean_rate_mbps": float(r.mean()), "min_rate_mbps": float(r.min()),
                         "max_rate_mbps": float(r.max())}}
 
@@ -125,8 +127,8 @@ def _simulate(sc: Any, case: Case) -> dict[str, Any]:
         kw["planner"] = case.backend
     t0 = time.perf_counter()
     log = simulate(sc, **kw)
-    return {"status": "ok", "success": True, "solve_time_s": time.perf_counter() - t0,
-            "metrics": sim_metrics(log, sc.dynamics.a_max_mps2)}
+    return {"status": Status.EVALUATED.value, "success": True,
+            "solve_time_s": time.perf_counter() - t0, "metrics": sim_metrics(log, sc.dynamics.a_max_mps2)}
 
 
 _RUNNERS: dict[str, Callable[[Any, Case], dict[str, Any]]] = {

@@ -66,6 +66,7 @@ import numpy as np
 from uamopt._toml import dumps
 from uamopt.errors import InputError
 from uamopt.io import time_stamp
+from uamopt.result import Status
 
 __all__ = [
     "COLUMNS",
@@ -370,9 +371,9 @@ class _Recorder:
                 x = np.asarray(res.x, dtype=float).ravel()
                 cap = (float(model.report(x)["capacity_mbps"]) if np.all(np.isfinite(x))
                        else math.nan)
-            except Exception as exc:  # noqa: BLE001 - one failing backend is a row, not a crash
+            except Exception:  # noqa: BLE001 - one failing backend is a row, not a crash
                 wall = time.perf_counter() - t0
-                status, ok, fun, viol, cap = (f"exception: {type(exc).__name__}", False,
+                status, ok, fun, viol, cap = (Status.CRASHED.value, False,
                                               math.nan, math.nan, math.nan)
             self.rows.append(dict(
                 kind="p4", slot=inst.slot, step=inst.step, t_s=inst.t_s, carrier=inst.carrier,
@@ -444,7 +445,7 @@ class _Recorder:
         ok = bool(resf.success and err <= 1e-4)
         self.rows.append(dict(common, backend="gradient",
                               status=resf.status.value if ok or not resf.success
-                              else "fix_not_met",
+                              else Status.NUMERICAL_ERROR.value,
                               success=ok, objective=fg, max_violation=vg, solve_time_s=tg,
                               deadline_met=bool(ok and tg <= dt), accel_excess_mps2=excess,
                               driver=self.sim.policy_name == "gradient", accel_fix_err_mps2=err))

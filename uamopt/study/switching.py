@@ -24,10 +24,15 @@ from typing import Any
 import numpy as np
 
 from uamopt.progress import Bar, progress_bar
+from uamopt.result import Status
 
 __all__ = ["COLUMNS", "POLICIES", "compare_switching", "summarise"]
 
 POLICIES = ("assignment", "paper-text", "none")
+
+#: scipy ``milp``'s status -> :class:`Status` (1: the time limit, the only limit it is given)
+MILP_STATUS = {0: Status.OPTIMAL, 1: Status.TIME_LIMIT, 2: Status.INFEASIBLE,
+               3: Status.UNBOUNDED, 4: Status.ERROR}
 
 COLUMNS = ("t_s", "step", "n_candidates", "milp_status", "milp_solve_time_s", "milp_n_switch",
            "predicted_conflict_s", "predicted_stay_s",
@@ -107,7 +112,8 @@ def _rows(sc, sim, kept, seed: int, sim_policy: str, bar: Bar) -> list[dict[str,
         dec = sim.switcher.decide(state.copy(), (f, lead), ds)
         row: dict[str, Any] = dict(
             t_s=step * ref.time.dt_s, step=step, n_candidates=int(dec.candidates.size),
-            milp_status=dec.status, milp_solve_time_s=dec.solve_time_s,
+            milp_status=MILP_STATUS.get(dec.status, Status.ERROR).value,
+            milp_solve_time_s=dec.solve_time_s,
             milp_n_switch=int(np.count_nonzero(dec.target >= 0)),
             predicted_conflict_s=dec.predicted_conflict_s, predicted_stay_s=dec.predicted_stay_s)
         for p in POLICIES:
@@ -124,6 +130,10 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         return dict(n_states=0)
     out: dict[str, Any] = dict(n_states=len(rows))
     for c in COLUMNS[2:]:
+        if c == "milp_status":  # a status, not a number: counted instead
+            out["milp_status_counts"] = {st: sum(r[c] == st for r in rows)
+                                         for st in sorted({r[c] for r in rows})}
+            continue
         v = [r[c] for r in rows if r[c] is not None and np.isfinite(r[c])]
         out[f"mean_{c}"] = float(np.mean(v)) if v else None
     a = np.array([r["assignment_candidate_conflict_s"] for r in rows])

@@ -13,6 +13,7 @@ import numpy as np
 from uamopt._toml import dumps, value
 from uamopt.io import atomic_write_text
 from uamopt.params import d_safe_of
+from uamopt.result import Status
 from uamopt.scenario import Scenario
 from uamopt.study.cases import expand
 from uamopt.study.reproduce.config import PCT_TOL, TDUR_TOL_S, Claim, Profile, claim
@@ -114,7 +115,7 @@ def run_fig13(sc: Scenario, folder: Path, profile: Profile, seed: int, *,
     pooled: dict[tuple[int, bool], dict[str, Any]] = {}
     for case in expand(study):
         r = recs.get(case.case_id)
-        if r is None or r.get("status") != "ok":
+        if r is None or r.get("status") != Status.EVALUATED.value:
             raise RuntimeError(f"Fig. 13 case {case.case_id} ({case.instance}) did not finish: "
                                f"{(r or {}).get('message')}")
         n = int(Path(case.instance).stem.split("-")[0][1:])
