@@ -199,3 +199,66 @@ def test_landed_aircraft_stays_in_its_layer() -> None:
     flying = log.active & (log.sw_state != 2)
     dh = np.abs(log.pos[..., 1] - heights[log.layer])
     assert np.all(dh[flying] <= H_TOL_M)
+class _Watcher:
+    """Records what each observer hook sees (and only reads the state)."""
+
+    def __init__(self) -> None:
+        self.slots: list[tuple[dict, list]] = []
+        self.conflicts: list[tuple[int, int]] = []
+        self.steps: list[tuple[int, np.ndarray]] = []
+
+    def on_slot(self, sim, record, solved) -> None:
+        self.slots.append((record, list(solved)))
+
+    def on_conflicts(self, sim, pairs, d_safe) -> None:
+        assert d_safe.shape == (sim.state.n,)
+        self.conflicts.append((sim.state.step, len(pairs[0])))
+
+    def on_step(self, sim, fields, accel) -> None:
+        self.steps.append((sim.state.step, accel.copy()))
+
+
+def test_observers_see_the_loop_and_change_nothing() -> None:
+    sc = _busy()
+    plain = Simulator(sc, planner="lattice", seed=1).run()
+    w = _Watcher()
+    sim = Simulator(sc, planner="lattice", seed=1, observers=[w])
+    log = sim.run()
+    np.testing.assert_array_equal(log.pos, plain.pos)  # observing is not flying
+    assert log.events == plain.events
+    n, chi = sc.time.n_steps, sc.time.chi
+    assert [s for s, _ in w.steps] == list(range(n + 1))
+    assert [s for s, _ in w.conflicts] == list(range(n))
+    # every 3-D conflict sample the events report is seen before Alg. 3 decides
+    assert any(c for _, c in w.conflicts) and log.events_of("conflict_start")
+    assert [r for r, _ in w.slots] == log.slots and len(w.slots) == n // chi
+    for rec, solved in w.slots:
+        kept = rec["status"].get("kept", 0)
+        assert len(solved) == rec["n_pairs"] - kept
+        for i, k, model in solved:  # the planner's own pairs and models
+            assert model.x_now[1] == pytest.approx(log.pos[rec["step"], k, 0])
+            if i >= 0:
+                assert model.x_now[0] == pytest.approx(log.pos[rec["step"], i, 0])
+    # the accelerations handed to on_step are the policy's, before the limits
+    k0, a0 = w.steps[0]
+    applied = log.accel[k0]
+    assert a0.shape == applied.shape and np.all(np.isfinite(a0[log.active[k0]]))
+
+
+def test_start_flies_a_fork_from_another_state() -> None:
+    sc = _busy()
+    kept = {}
+
+    class At:
+        @staticmethod
+        def on_conflicts(sim, pairs, d_safe) -> None:
+            if sim.state.step == 30:
+                kept["state"] = sim.state.copy()
+
+    whole = Simulator(sc, planner="none", seed=1, observers=[At()])
+    log = whole.run()
+    fork = Simulator(sc, planner="none", seed=1, start=kept["state"])
+    assert fork.state.step == 0 and fork.state is not kept["state"]
+    np.testing.assert_array_equal(fork.state.pos, log.pos[30])
+    flog = fork.run()
+    np.testing.assert_array_equal(flog.pos[0], log.pos[30])

@@ -70,7 +70,7 @@ class CpfQpPolicy:
         self.n_fallbacks = 0
         self.last_extras: dict[str, Any] = {}
 
-    def _batch(self, st):
+    def batch(self, st):
         from uamopt.formulations.cpf_qp import CpfBatch
 
         inl = st.in_layer
@@ -114,7 +114,7 @@ class CpfQpPolicy:
         # one OpenBLAS thread for the whole step: its products are small (uamopt.blas),
         # and the model's evaluate (in backends.solve) runs outside the backend's scope
         with blas_threads(1):
-            self.model.update(self._batch(st))
+            self.model.update(self.batch(st))
             try:
                 res = backends.solve(self.model, self.backend, self.settings)
                 # The toolkit's finalize() demotes a point whose violation exceeds 1e-6 to

@@ -152,6 +152,9 @@ class Planner:
             self.settings = dict(self.backend.defaults)
             self.settings.update(settings or {})
         self._pair_of: dict[int, int] = {}  # served aircraft -> carrier of its goals
+        #: the P4 models handed to the backend in the last :meth:`plan`, as
+        #: ``(carrier, served, model)`` (carrier :data:`STATIONARY` for the building's RIS)
+        self.solved: list[tuple[int, int, Any]] = []
         self._seeded = self.backend is not None and "seed" in self.backend.defaults
         # per-aircraft last successful goals are kept in state.goal
 
@@ -205,6 +208,7 @@ class Planner:
         from uamopt.formulations.p4 import P4Model
 
         carriers, served = self.assign(st)
+        self.solved = []
         events: list[dict[str, Any]] = []
         # goals only for the current pairs; everyone else loses the goal field
         keep = (st.goal.copy(), st.goal_due.copy(), st.ref_t0.copy(), st.ref_x0.copy(),
@@ -248,6 +252,7 @@ class Planner:
                                 ris_layer=self.low, ac_layer=self.high,
                                 ris_vel=None if fixed else st.vel[i], ac_vel=st.vel[k],
                                 continuation=cont)
+                self.solved.append((int(i), int(k), model))
                 res = backends.solve(model, self.backend, settings)
                 ok = bool(res.success) and np.all(np.isfinite(res.x))
                 status = res.status.value

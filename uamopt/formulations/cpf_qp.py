@@ -309,6 +309,13 @@ class CpfQp:
         # Solver objects cached by backends (setup once per model): name -> object.
         self.solver_cache: dict[str, Any] = {}
 
+    @property
+    def row_index(self) -> dict[str, int]:
+        """Row name (``dx``, ..., ``aax``, ``aay``) -> its index within one step of an
+        aircraft's block: row ``name`` of step ``k`` of aircraft ``i`` is
+        ``i * ncb + k * nrs + row_index[name]``."""
+        return self._rows
+
     # ----------------------------------------------------------------- structure
     def _build_block(self) -> None:
         n, dt, par = self.n, self.par.dt, self.par

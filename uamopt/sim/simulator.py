@@ -19,11 +19,25 @@ Per small step ``k`` (``t_k = k dt``), for the whole fleet at once:
 
 All randomness comes from one ``numpy.random.Generator`` seeded by the call
 (``seed``); the simulator holds no module-level state.
+
+Observers (``observers=`` or :meth:`Simulator.observe`) see the loop without changing
+it: any object with some of these methods, called in this order within a step, with the
+simulator first (its ``state`` is the fleet at that moment; an observer reads it, never
+writes it):
+
+* ``on_slot(sim, record, solved)``: every ``chi`` steps, after the planner: the slot
+  record just logged and the P4 models it solved, ``[(carrier, served, model)]``
+  (:attr:`uamopt.control.planner.Planner.solved`);
+* ``on_conflicts(sim, pairs, d_safe)``: every step but the last, after the 3-D conflict
+  detection and before Alg. 3 decides: ``pairs = (followers, leaders)``, ``d_safe`` [m]
+  per aircraft;
+* ``on_step(sim, fields, accel)``: every step, after the policy: its accelerations
+  ``[N, 2]`` [m/s^2] before limits, switching profiles and logging.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -65,13 +79,21 @@ class Simulator:
     switching : enable layer switching (also needs ``scenario.layer_switching.enabled``).
     seed : seed of the simulation's ``numpy.random.Generator``.
     planner_settings : overrides of the planner backend's defaults.
+    observers : objects with ``on_slot`` / ``on_conflicts`` / ``on_step`` (module docstring).
+    start : fly from this fleet state (a copy, its step set to 0) instead of the
+        scenario's initial one: a fork of another flight.
     """
 
     def __init__(self, scenario, *, policy: str | Callable[..., Any] = "gradient",
                  planner: str = "lattice", switching: bool = True, seed: int = 0,
-                 planner_settings: dict[str, Any] | None = None) -> None:
+                 planner_settings: dict[str, Any] | None = None,
+                 observers: Sequence[Any] = (), start: SimState | None = None) -> None:
         self.sc = scenario
-        self.state: SimState = initial_state(scenario, seed)
+        if start is None:
+            self.state: SimState = initial_state(scenario, seed)
+        else:
+            self.state = start.copy()
+            self.state.step = 0
         self._check_layers()
         self.rng = np.random.default_rng(seed)
         self.seed = seed
@@ -96,6 +118,7 @@ class Simulator:
         self.log = SimLog.allocate(self.n_steps, self.state.n, self.dt,
                                    c_vert_s=scenario.safety.c_vert_s,
                                    vertical_min_m=scenario.safety.vertical_min_m)
+        self.observers: list[Any] = list(observers)
         self._open: np.ndarray = np.zeros(0, dtype=np.int64)  # open conflict pair codes
         self._open_start: dict[int, tuple[int, int, int]] = {}  # code -> (step, f, l)
 
@@ -159,6 +182,14 @@ class Simulator:
         x, v, acc = st.reference().at(t)
         return np.column_stack([x, st.goal[:, 1]]), (x, v, acc)
 
+    def observe(self, observer: Any) -> Any:
+        """Add an observer (module docstring); returns it."""
+        self.observers.append(observer)
+        return observer
+
+    def _hooks(self, name: str) -> list[Callable[..., Any]]:
+        return [getattr(o, name) for o in self.observers if hasattr(o, name)]
+
     # ------------------------------------------------------------------- run
     def run(self, progress: Callable[[int, int], None] | bool | None = None) -> SimLog:
         """Fly ``scenario.time.n_steps`` steps; returns the :class:`SimLog`.
@@ -173,6 +204,8 @@ class Simulator:
         dt, chi = self.dt, sc.time.chi
         a_max, v_max = sc.dynamics.a_max_mps2, sc.dynamics.v_max_mps
         x_max = sc.airspace.x_max_m
+        on_slot, on_conflicts, on_step = (self._hooks(n) for n in
+                                          ("on_slot", "on_conflicts", "on_step"))
         for k in range(self.n_steps + 1):
             st.step = k
             t = k * dt
@@ -181,15 +214,21 @@ class Simulator:
                 rec, evs = self.planner.plan(st, t)
                 log.slots.append(rec)
                 log.events.extend(evs)
+                for hook in on_slot:
+                    hook(self, rec, self.planner.solved)
             ds = d_safe_of(st.vel[:, 0], sc)
             f, lead = self._conflicts(st, ds, t)
             if not last:
+                for hook in on_conflicts:
+                    hook(self, (f, lead), ds)
                 fc, rc = pair_flags(st.n, f, lead)
                 log.events.extend(self.switcher.update(st, fc, rc, self.rng, t, (f, lead), ds))
             goal, ref = self.goal_now(st, t)
             fields = evaluate_fields(st.pos, st.vel, st.layer, st.in_layer, goal, sc, ds,
                                      reference=ref)
             a_pol = np.asarray(self.policy(st, fields), dtype=float)
+            for hook in on_step:
+                hook(self, fields, a_pol)
             bad = st.in_layer & ~np.all(np.isfinite(a_pol), axis=1)
             if np.any(bad):
                 raise SimulationError(

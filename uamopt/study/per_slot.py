@@ -226,7 +226,7 @@ def fix_first_accelerations(model: Any, accel: np.ndarray) -> None:
     far ``accel`` lies outside the QP's acceleration set."""
     _, _, A, lo, up = model.qp()
     shift = A @ model.z_ref  # l, u are in deviation coordinates: l = l_phys - A z_ref
-    rows = model._rows
+    rows = model.row_index
     base = np.arange(model.m) * model.ncb  # step 0 of each aircraft's block
     a = np.asarray(accel, dtype=float).reshape(model.m, 2)
     lo, up = lo.copy(), up.copy()
@@ -280,10 +280,10 @@ def _subset_batch(batch: Any, idx: np.ndarray) -> Any:
 
 # ------------------------------------------------------------------ recorder
 class _Recorder:
-    """Hooks one Simulator *from outside* (no simulator file is changed): wraps
-    ``sim.planner.plan`` (P4 instances after each assignment), ``sim.planner.backend``
-    (to check our instance against the model the planner really solved) and
-    ``sim.policy`` (the CPF comparison at every step)."""
+    """An observer of one Simulator (:mod:`uamopt.sim.simulator`): ``on_slot`` turns the
+    P4 models the planner solved into instances and solves them with every backend
+    (checked against the planner's model), ``on_step`` compares the CPF policies at the
+    state the driver's policy just saw."""
 
     def __init__(self, sim: Any, p4_backends: list[tuple[str, Any, dict]],
                  qp_solver: tuple[str, Any, dict], driver_planner: str) -> None:
@@ -296,20 +296,6 @@ class _Recorder:
         self.driver_planner = driver_planner
         self.rows: list[dict[str, Any]] = []
         self.instances: list[P4Instance] = []
-        self._solved: list[Any] = []
-        pl = sim.planner
-        self._plan = pl.plan
-        pl.plan = self._plan_hook
-        if pl.backend is not None:
-            inner = pl.backend
-
-            def run(model: Any, settings: dict[str, Any]) -> Any:
-                self._solved.append(model)
-                return inner.run(model, settings)
-
-            pl.backend = dataclasses.replace(inner, run=run)
-        self._policy = sim.policy
-        sim.policy = self._policy_hook
         # the QP policy's input construction (neighbours, consensus, goals), reused so
         # that the QP we score is the one the QP policy would solve
         self._batcher = CpfQpPolicy(self.sc, sim.state.n)
@@ -319,19 +305,17 @@ class _Recorder:
         self.chi = self.sc.time.chi
 
     # ---------------------------------------------------------------- P4
-    def _plan_hook(self, st: Any, t_s: float) -> Any:
-        self._solved.clear()
-        out = self._plan(st, t_s)
-        pl = self.sim.planner
+    def on_slot(self, sim: Any, record: dict[str, Any], solved: list[tuple[int, int, Any]]
+                ) -> None:
         from uamopt.control.planner import STATIONARY
         from uamopt.params import point_xy
 
+        st, pl = sim.state, sim.planner
+        t_s = float(record["t_s"])
         x_max = self.sc.airspace.x_max_m
         # the instances are the models the planner solved (pairs whose goals stand are
         # not re-planned), with their velocities and continuity points
-        for m in list(self._solved):
-            k = int(np.flatnonzero(st.pos[:, 0] == m.x_now[1])[0])
-            i = int(st.server[k])
+        for i, k, m in solved:
             ris = (point_xy(self.sc.ris.stationary_position_m) if i == STATIONARY
                    else (float(st.pos[i, 0]), float(st.pos[i, 1])))
             cont = [float(c) if np.isfinite(c) else None for c in m.continuation]
@@ -346,7 +330,6 @@ class _Recorder:
                               ac_goal_x_m=cont[1])
             self.instances.append(inst)
             self._solve_p4(inst, {(float(m.x_now[0]), float(m.x_now[1])): m})
-        return out
 
     def _solve_p4(self, inst: P4Instance, planner_models: dict) -> None:
         from uamopt import backends
@@ -394,10 +377,8 @@ class _Recorder:
             self._qp_models[m] = (CpfQp(self.sc, m), CpfQp(self.sc, m))
         return self._qp_models[m]
 
-    def _policy_hook(self, st: Any, fields: Any) -> np.ndarray:
-        a_driver = self._policy(st, fields)
-        self._compare_cpf(st)
-        return a_driver
+    def on_step(self, sim: Any, fields: Any, accel: np.ndarray) -> None:
+        self._compare_cpf(sim.state)
 
     def _compare_cpf(self, st: Any) -> None:
         from uamopt import backends
@@ -408,7 +389,7 @@ class _Recorder:
         if idx.size == 0:
             return
         sc, k, dt = self.sc, int(st.step), self.dt
-        batch = _subset_batch(self._batcher._batch(st), idx)
+        batch = _subset_batch(self._batcher.batch(st), idx)
         m_free, m_fix = self._models(idx.size)
         common = dict(kind="cpf", slot=k, step=k, t_s=time_stamp(k * dt), carrier=-1,
                       aircraft=";".join(map(str, idx.tolist())), driver=False,
@@ -501,7 +482,7 @@ def run_per_slot_study(
             update={"duration_s": float(duration_s)})})
     sim = Simulator(sc, policy=policy, planner=pname, switching=switching, seed=seed,
                     planner_settings=psettings)
-    rec = _Recorder(sim, p4, (ql, qb, qs), planner)
+    rec = sim.observe(_Recorder(sim, p4, (ql, qb, qs), planner))
     sim.run(progress)
     add_gaps(rec.rows)
     for r in rec.rows:  # every row has every column (NaN: does not apply to the kind)

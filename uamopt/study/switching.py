@@ -13,8 +13,9 @@ an aircraft flying in a layer. From each kept state:
   candidate (the aircraft the MILP decided about, so predicted and realised count the same
   pairs), the fleet's total conflict time, the smallest 3-D separation and the switches.
 
-The state is captured by wrapping the reference simulator's switcher (the simulator has
-no step observers yet). Rows are plain dicts (:data:`COLUMNS`).
+The state is captured by an observer of the reference flight (``on_conflicts``, before
+Alg. 3 decides); the forks start from it (``Simulator(start=...)``). Rows are plain dicts
+(:data:`COLUMNS`).
 """
 
 from __future__ import annotations
@@ -59,9 +60,7 @@ def _fork(sc, state, policy: str, horizon_s: float, seed: int, sim_policy: str,
     from uamopt.sim import Simulator, metrics
 
     sim = Simulator(_with_policy(sc, policy, horizon_s), planner="none", policy=sim_policy,
-                    seed=seed)
-    sim.state = state.copy()
-    sim.state.step = 0
+                    seed=seed, start=state)
     log = sim.run()
     m = metrics.summary(log)
     codes = metrics.trace_conflicts(log.pos, log.vel, log.active, log.d_safe,
@@ -84,19 +83,20 @@ def compare_switching(sc, *, seed: int = 0, every_s: float = 2.0, duration_s: fl
     from uamopt.sim import Simulator
 
     ref = _with_policy(sc, "assignment", duration_s)
-    sim = Simulator(ref, planner="none", policy=sim_policy, seed=seed)
     every = max(1, int(round(every_s / ref.time.dt_s)))
     kept: list[tuple[int, Any, Any]] = []
-    update = sim.switcher.update
 
-    def capture(st, front_c, rear_c, rng, t_s, pairs=None, d_safe=None):
-        fc, rc = pair_flags(st.n, *pairs) if pairs is not None else (front_c, rear_c)
-        if (st.step % every == 0 and np.any((fc | rc) & st.in_layer)
-                and (max_states is None or len(kept) < max_states)):
-            kept.append((st.step, st.copy(), (pairs[0].copy(), pairs[1].copy(), d_safe.copy())))
-        return update(st, front_c, rear_c, rng, t_s, pairs, d_safe)
+    class Capture:  # an observer: the state before Alg. 3 decides, every `every` steps
+        @staticmethod
+        def on_conflicts(sim: Any, pairs: Any, d_safe: np.ndarray) -> None:
+            st = sim.state
+            fc, rc = pair_flags(st.n, *pairs)
+            if (st.step % every == 0 and np.any((fc | rc) & st.in_layer)
+                    and (max_states is None or len(kept) < max_states)):
+                kept.append((st.step, st.copy(),
+                             (pairs[0].copy(), pairs[1].copy(), d_safe.copy())))
 
-    sim.switcher.update = capture  # type: ignore[method-assign]  # wrapped to keep the states
+    sim = Simulator(ref, planner="none", policy=sim_policy, seed=seed, observers=[Capture()])
     with progress_bar("switching: reference flight", enabled=progress, eta=False) as bar:
         sim.run(bar.step)
         bar.update(0, total=len(kept) * len(POLICIES),
