@@ -125,11 +125,6 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
 
 
 _BACKEND = register(Backend(
-    name="cvxpy",
-    families=("cpf_qp",),
-    run=solve,
-    defaults=DEFAULTS,
+    name="cvxpy", families=("cpf_qp",), run=solve, defaults=DEFAULTS,
     description="CVXPY (DPP Parameters) with CLARABEL or OSQP; cross-check of osqp",
-    passthrough=_options,
-    status_map=STATUS_MAP,
-))
+    passthrough=_options, status_map=STATUS_MAP))

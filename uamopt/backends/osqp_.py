@@ -138,11 +138,6 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
 
 
 BACKEND = register(Backend(
-    name="osqp",
-    families=("cpf_qp",),
-    run=solve,
-    defaults=DEFAULTS,
+    name="osqp", families=("cpf_qp",), run=solve, defaults=DEFAULTS,
     description="OSQP (ADMM) QP solver, setup once per model, update vectors, warm start",
-    extra_settings=EXTRA_SETTINGS,
-    status_map=STATUS_MAP,
-))
+    extra_settings=EXTRA_SETTINGS, status_map=STATUS_MAP))

@@ -46,11 +46,16 @@ from uamopt.scenario import Int, NonNegFloat, check
 
 DEFAULT_BACKEND = "ipopt"  # what `uamopt solve` uses without --solver
 
-PROBLEM_KEYS = {
-    "horizon_steps": "number of steps N (default 10)",
+#: the weights P2 and P3 share (P3 reads them from here)
+WEIGHT_KEYS = {
     "w1": "separation-tracking weight [1/m^2] (default cpf.w_attr)",
     "w2": "speed-tracking weight [1/(m/s)^2] (default cpf.w_stab)",
     "w3": "capacity weight [1/(Mbit/s)] (default 0.01)",
+}
+
+PROBLEM_KEYS = {
+    "horizon_steps": "number of steps N (default 10)",
+    **WEIGHT_KEYS,
     "w_goal": "goal-distance weight [1/m] (default 1.0, the paper's unweighted term)",
     "goal_offset_m": "goal x = initial x + offset [m], at the layer height; absent: no goal",
     "goal_smoothing_m": "eps of the smoothed norm sqrt(d^2 + eps^2) [m] (default 1.0)",

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from uamopt.errors import InputError
 from uamopt.formulations.p2 import (
+    WEIGHT_KEYS,
     SharedParams,
     capacity_mbps,
     capacity_mbps_casadi,
@@ -53,9 +54,7 @@ DEFAULT_BACKEND = "ipopt"  # what `uamopt solve` uses without --solver
 PROBLEM_KEYS = {
     "ego": "index of the optimised aircraft in the aircraft list (required)",
     "partner": "index of its RIS partner, or -1 for none (default: rank pairing)",
-    "w1": "separation-tracking weight (default cpf.w_attr)",
-    "w2": "speed-tracking weight (default cpf.w_stab)",
-    "w3": "capacity weight [1/(Mbit/s)] (default 0.01)",
+    **WEIGHT_KEYS,
     "layer_band_m": "C3 tolerance |h' - nH| [m] (default 1.0)",
     "ego_height_offset_m": "ego's initial height offset from its layer [m] (default 0)",
     "ego_vertical_speed_mps": "ego's initial vertical speed [m/s] (default 0)",

@@ -841,15 +841,9 @@ def _link_budget(
     return LinkBudget(h, sig, interf, params.noise_power_w, sinr, rate)
 
 
-def data_rate(
-    bs,
-    ris,
-    ac_k,
-    params: ChannelParams,
-    scheme: str = "continuous",
-    resolution_rad: float | None = None,
-    interference: Interferer | None = None,
-) -> np.ndarray:
+def data_rate(bs, ris, ac_k, params: ChannelParams, scheme: str = "continuous",
+              resolution_rad: float | None = None,
+              interference: Interferer | None = None) -> np.ndarray:
     """Capacity B log2(1 + SINR) [bit/s] for arrays of positions ([..., 2]; bs may be None)."""
     return evaluate_link(bs, ris, ac_k, params, scheme, resolution_rad, interference).rate_bps
 

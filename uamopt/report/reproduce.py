@@ -21,6 +21,7 @@ from uamopt.report import figures
 from uamopt.report.delay import write_delay_bounds
 from uamopt.scenario import Scenario
 from uamopt.scenario import default as default_scenario
+from uamopt.study.reproduce import config as reproduce_config
 from uamopt.study.reproduce import (
     fig8_claims,
     fig9_claims,
@@ -36,8 +37,6 @@ from uamopt.study.reproduce.config import (
     CONFIGS,
     DEFAULT_SCHEME,
     FIGURES,
-    FULL,
-    QUICK,
     SCHEMES,
     Claim,
     Profile,
@@ -190,7 +189,8 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     Parameters
     ----------
     out : results folder (created). Re-running into it resumes the Fig. 13 study.
-    quick : :data:`QUICK` (a few minutes on 2 cores) instead of :data:`FULL`.
+    quick : :data:`~uamopt.study.reproduce.config.QUICK` (a few minutes on 2 cores)
+        instead of :data:`~uamopt.study.reproduce.config.FULL`.
     seed : base seed; flights use ``seed .. seed + n - 1``.
     workers : processes for the flights and the study (default: the CPU count).
     progress : progress bars on stderr (Fig. 8, the flights, the studies).
@@ -203,7 +203,7 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
         ``{"claims": [...], "files": {...}, "timing_s": {...}, "profile": ...}``.
     """
     t_all = time.perf_counter()
-    prof = profile or (QUICK if quick else FULL)
+    prof = profile or (reproduce_config.QUICK if quick else reproduce_config.FULL)
     sc = scenario or default_scenario()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
