@@ -11,8 +11,8 @@ no such option: its ``vh_strategy="zero"`` looks at the already-clipped position
 never fires), seeds 0..K-1 (pyswarms draws from numpy's global generator, seeded per
 run). pyswarms has no constraints, so the objective it sees carries an exact penalty
 1e6 * violation (the C3 band of 1 mm); ours uses Deb's rules; both are scored by that
-penalised value. Time is wall time per run (ours: ``pso_.solve``, with its settings
-check and the model's own re-evaluation of the result; pyswarms: constructor plus
+penalised value. Time is wall time per run (ours: ``backends.get("pso").solve``, with its
+settings check and the model's own re-evaluation of the result; pyswarms: constructor plus
 ``optimize``). The two alternate run by run, the first of each pair alternating, for
 ``--rounds`` rounds; the speed-up is reported per round (ratio of the medians over the
 seeds) with its spread over the rounds. The objective's own share of a run (the
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uamopt import formulations, scenario
+from uamopt import backends, formulations, scenario
 from uamopt.backends import pso_
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,7 +67,7 @@ def main() -> None:
 
     def ours(seed: int) -> tuple[float, float]:
         t0 = time.perf_counter()
-        r = pso_.solve(m, {**ours_settings, "seed": seed})
+        r = backends.get("pso").solve(m, {**ours_settings, "seed": seed})  # judged
         t = time.perf_counter() - t0
         return t, r.fun + 1e6 * r.max_violation
 
