@@ -1,7 +1,7 @@
 """Layer-switching policies on the paper's Fig. 13 geometry: the table of docs/simulator.md.
 
     python benchmarks/switching_study.py [--sizes 5,20,30,50] [--seeds 10] [--duration 30]
-        [--planner none] [--workers 2] [--out out/switching-study]
+        [--planner none] [--workers 2] [--policies none,...] [--out out/switching-study]
 
 Instances: ``n`` aircraft per layer (low and high) placed uniformly in [0, 2000] m
 (``aircraft.generator.placement = "uniform"``, generator seed = run seed), starting in
@@ -117,12 +117,18 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--planner", default="none")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--policies", default=",".join(POLICIES),
+                    help="comma-separated subset of " + ", ".join(POLICIES))
     ap.add_argument("--out", default="out/switching-study")
     a = ap.parse_args()
+    policies = a.policies.split(",")
+    unknown = sorted(set(policies) - set(POLICIES))
+    if unknown:
+        ap.error(f"--policies: unknown {', '.join(unknown)} (choose from {', '.join(POLICIES)})")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(n, s, p, a.duration, a.planner) for n in map(int, a.sizes.split(","))
-            for s in range(a.seeds) for p in POLICIES]
+            for s in range(a.seeds) for p in POLICIES if p in policies]
     with ProcessPoolExecutor(a.workers) as ex:
         runs = list(ex.map(run_one, jobs))
     (out / "runs.json").write_text(json.dumps(runs, indent=1) + "\n")
