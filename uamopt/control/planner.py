@@ -20,9 +20,18 @@
   ``t + horizon``. With ``planning.goal = "reference"`` a goal is a reference in time
   (:class:`uamopt.physics.kinematics.Reference` from the current state); P4's tie-break
   point is where the pair's previous references put it at the new due time (the
-  continuity rule, docs/planning.md). A failed solve (status not successful, or an
-  exception) keeps the pair's previous goals and is logged (``planner_failure`` event
-  and the slot record); the aircraft keep flying. The slot record lists every planned
+  continuity rule, docs/planning.md). A backend without that tie-break of its own
+  (``pso``, ``ipopt``: their point is anywhere on P4's near-optimal set) gets it applied
+  to its solution (:func:`continuity_point`: the same rule as ``lattice``'s, on the
+  levels of J where P4's objective equals the backend's value). A failed solve (status
+  not successful, or an exception) keeps the pair's previous goals and is logged
+  (``planner_failure`` event and the slot record); the aircraft keep flying.
+* **Leaving the airspace.** A pair one of whose aircraft cannot be inside the airspace
+  at the due time (its P4 box, the positions it can reach with the planning budget,
+  starts past ``airspace.x_max_m``) is not planned: it leaves before the goal would be
+  due, so no goal of the airspace exists for it. It keeps its previous goals (a
+  reference flies at the layer speed after its due time: no change of control law in
+  the last seconds) and counts as status ``exiting``, not as a planner failure. The slot record lists every planned
   goal (``goals``: aircraft, x [m], due time [s]) and counts the goals outside the
   reachable set of the whole acceleration set (``out_of_reach``). A reference goal
   stands until it falls due: a pair (same carrier, same served aircraft) whose goals
@@ -38,7 +47,9 @@
 
 from __future__ import annotations
 
+import math
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -50,10 +61,13 @@ from uamopt.fleet import SimState
 from uamopt.params import channel_params_from, interferer_from
 from uamopt.physics import channel as ch
 
-__all__ = ["NO_PLANNER", "STATIONARY", "Planner", "check_planner", "planners"]
+__all__ = ["NO_PLANNER", "STATIONARY", "Planner", "check_planner", "continuity_point",
+           "planners"]
 
 STATIONARY = -2  # server index meaning "the stationary RIS"
 NO_PLANNER = "none"  # assignment and rates only, no P4 goals
+# P4 backends whose solution already applies the continuity tie-break (docs/planning.md)
+OWN_TIE_BREAK = frozenset({"lattice"})
 
 
 def planners() -> list[str]:
@@ -115,6 +129,48 @@ def greedy_matching(a: IntA, b: IntA, score: FloatA, n: int) -> IntA:
     taken.append(np.asarray(seq, dtype=np.int64))
     pick = np.concatenate(taken)
     return pick[np.argsort(rank[pick])]
+
+
+def continuity_point(model: Any, x: Any, tie_rtol: float = 1e-3) -> FloatA:
+    """The continuity tie-break applied to a P4 solution ``x`` of any backend.
+
+    P4's objective depends on x only through J, and ``f(J)`` is even and
+    ``xi``-periodic (``u (J + xi)`` moves every column term by a lattice step), so
+    ``f`` takes the value ``f(J(x))`` on every level ``J = +-J(x) + k xi`` in the feasible
+    box's J range. Among those levels' points, the ``lattice`` backend's rule
+    (:mod:`uamopt.backends.lattice_`): on each level the point closest to the
+    continuation ``model.nominal``; between levels the highest capacity with the
+    quantised phases (within ``tie_rtol``, relative), then the closest. The objective
+    value is the backend's: only *which* of its equally good points is taken changes.
+    """
+    from uamopt.backends.lattice_ import closest_on_levels
+
+    x = np.asarray(x, dtype=float).reshape(2)
+    lo, hi = model.feasible_box()
+    if lo[0] > hi[0] or lo[1] > hi[1]:
+        return x
+    j_min, j_max = (float(v) for v in model.j_of(np.array([lo[0], hi[0]]),
+                                                 np.array([hi[1], lo[1]])))
+    j, xi = float(model.j_of(x[0], x[1])), model.xi
+    levels = [s + xi * np.arange(math.ceil((j_min - s) / xi - 1e-12),
+                                 math.floor((j_max - s) / xi + 1e-12) + 1) for s in (j, -j)]
+    targets = np.unique(np.clip(np.concatenate(levels), j_min, j_max))
+    if targets.size == 0:  # rounding at a range end: keep the backend's point
+        return x
+    c = model.nominal
+    top, bottom = targets >= j_max, targets <= j_min
+    inner = ~(top | bottom)
+    X = np.empty((targets.size, 2))
+    X[top] = (hi[0], lo[1])  # the range ends are the box corners
+    X[bottom] = (lo[0], hi[1])
+    if inner.any():
+        X[inner] = closest_on_levels(model, targets[inner], lo, hi, c)
+    pick = 0
+    if len(X) > 1:
+        cap = model.capacity_batch(X)
+        tie = np.flatnonzero(cap >= cap.max() - abs(cap.max()) * tie_rtol)
+        pick = int(tie[np.argmin(np.hypot(X[tie, 0] - c[0], X[tie, 1] - c[1]))])
+    return X[pick].copy()
 
 
 class Planner:
@@ -206,6 +262,7 @@ class Planner:
     def plan(self, st: SimState, t_s: float) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         """Assign, solve P4 per pair and update ``st.goal``. Returns (slot record, events)."""
         from uamopt.formulations.p4 import P4Model
+        from uamopt.result import finalize
 
         carriers, served = self.assign(st)
         self.solved = []
@@ -246,22 +303,33 @@ class Planner:
             cont = None
             if cont_x is not None:
                 cont = (np.nan if fixed else cont_x[i], cont_x[k])
+            who = [k] if fixed else [i, k]
             t0 = time.perf_counter()
             try:
                 model = P4Model(self.sc, ris_xy, st.pos[k], self.horizon_s, x_max_m=x_max,
                                 ris_layer=self.low, ac_layer=self.high,
                                 ris_vel=None if fixed else st.vel[i], ac_vel=st.vel[k],
                                 continuation=cont)
+                if x_max is not None and np.any(model.moving & (model.lower > x_max)):
+                    # it leaves the airspace before the goal is due (module docstring)
+                    for a in who:
+                        for arr, old in zip((st.goal, st.goal_due, st.ref_t0, st.ref_x0,
+                                             st.ref_v0), keep, strict=True):
+                            arr[a] = old[a]
+                    statuses["exiting"] = statuses.get("exiting", 0) + 1
+                    t_solve += time.perf_counter() - t0
+                    continue
                 self.solved.append((int(i), int(k), model))
                 res = backends.solve(model, self.backend, settings)
                 ok = bool(res.success) and np.all(np.isfinite(res.x))
                 status = res.status.value
                 msg = res.message
+                if ok and self.reference_goals and self.backend_name not in OWN_TIE_BREAK:
+                    res = finalize(model, replace(res, x=continuity_point(model, res.x)))
             except Exception as exc:  # noqa: BLE001 - a planner failure must not stop the flight
                 ok, status, msg, res = False, "exception", f"{type(exc).__name__}: {exc}", None
             t_solve += time.perf_counter() - t0
             statuses[status] = statuses.get(status, 0) + 1
-            who = [k] if fixed else [i, k]
             if ok and res is not None:
                 x = np.asarray(res.x, dtype=float).ravel()
                 obj += float(res.fun)
