@@ -63,14 +63,27 @@ def test_reproduce_writes_every_file(tmp_path: Path) -> None:
     assert claims == json.loads(json.dumps(res["claims"]))
     assert len(claims) >= 30
     for c in claims:
-        assert set(c) == {"claim", "paper", "measured", "holds", "why"}, c
+        assert set(c) == {"claim", "paper", "measured", "holds", "why", "loop"}, c
         assert isinstance(c["holds"], bool)
         # a number, or null when undefined (the "why" then says why)
         assert c["measured"] is None or (isinstance(c["measured"], (int, float))
                                          and not isinstance(c["measured"], bool)), c
         assert c["why"]
-    texts = [c["claim"] for c in claims]
+    texts = [(c["claim"], c["loop"]) for c in claims]
     assert len(set(texts)) == len(texts)
+    # both loops by default: every Fig. 9-12 claim once per loop, side by side in report.md
+    assert res["loops"] == ["consistent", "paper"]
+    flight = [c for c in claims if c["claim"].startswith(("Fig. 9", "Fig. 10", "Fig. 11",
+                                                          "Fig. 12"))]
+    by = {lp: {c["claim"]: c["measured"] for c in flight if c["loop"] == lp}
+          for lp in ("consistent", "paper")}
+    assert set(by["consistent"]) == set(by["paper"]) and len(flight) == 2 * len(by["paper"])
+    assert by["consistent"] != by["paper"]  # different loops, different flights
+    assert {c["loop"] for c in claims if c["claim"].startswith("Fig. 8")} == {None}
+    assert "| paper-literal loop: measured |" in report
+    for f in ("fig9.png", "fig10.png", "fig11.png", "fig12.png"):
+        assert f"](paper-loop/{f})" in report and (tmp_path / "paper-loop" / f).is_file()
+    assert (tmp_path / "paper-loop" / "fig9_rates.csv").is_file()
     for part in ("Fig. 8", "Fig. 9(a)", "Fig. 9(b)", "Fig. 9(c)", "Fig. 10", "Fig. 11",
                  "Fig. 12", "Fig. 13", "Abstract: the communication load",
                  "Abstract: the time of safe separation"):
@@ -191,3 +204,22 @@ def test_fig13_paper_geometry_starts_crowded(tmp_path: Path) -> None:
     pooled = R.run_fig13(sc, tmp_path, prof, 0, workers=2, progress=False, geometry="paper")
     assert pooled[(20, False)]["n_conflicts"] > 0  # 20 in 2000 m cannot start conflict-free
     assert pooled[(20, False)]["t_dur_ipr1_s"] > 0
+
+
+def test_unknown_loop_is_refused_before_any_work(tmp_path: Path) -> None:
+    from test_fuzz_inputs import assert_refused, run_cli
+
+    code, _, err = run_cli("reproduce", "--quick", "--no-progress", "--loop", "literal",
+                           "--out", str(tmp_path / "out"))
+    assert_refused(code, err, "reproduce --loop literal")
+    assert "--loop" in err and "consistent" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_paper_loop_scenario_is_the_paper_literal_loop() -> None:
+    from uamopt.scenario import paper_literal_loop
+
+    sc = _sc()
+    assert R.loop_scenario(sc, "consistent") is sc
+    assert R.loop_scenario(sc, "paper") == paper_literal_loop(sc)
+    assert RR._paper_loop_changes(sc)["planning.reach"] == ["dynamics", "paper"]

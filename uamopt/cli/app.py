@@ -298,15 +298,20 @@ def reproduce(
     progress: bool = PROGRESS,
     quiet: bool = QUIET,
     verbose: int = VERBOSE,
+    loop: str = typer.Option("both", "--loop",
+                             help="Loop of the Fig. 9-12 flights: consistent (the scenario's "
+                                  "own), paper (the paper-literal loop) or both, side by side."),
 ) -> None:
     """Every figure of the paper's Sec. V, report.md and claims.json, measured from our runs."""
     from uamopt.report.manifest import recording
     from uamopt.report.reproduce import reproduce as run
+    from uamopt.study.reproduce.config import check_loop
 
+    check_loop(loop)
     out = out_dir(out)  # before any work (and before the manifest looks at it)
     with recording(out, "uamopt reproduce", resumable=True):  # Fig. 13's sweep resumes
         res = run(out, quick=quick, seed=seed, workers=workers,
-                  progress=show_progress(progress))
+                  progress=show_progress(progress), loop=loop)
     held = sum(bool(c["holds"]) for c in res["claims"])
     typer.echo(f"{out}/report.md: {held} of {len(res['claims'])} claims hold "
                f"({res['timing_s'].get('total', float('nan')):.0f} s)")
@@ -321,6 +326,10 @@ _METAVARS = {"out": "DIR", "file": "FILE", "files": "FILE...", "solver": "NAME|P
 def _choices(name: str) -> tuple[str, ...] | None:
     if name == "policy":
         return POLICIES
+    if name == "loop":
+        from uamopt.study.reproduce.config import LOOP_CHOICES
+
+        return LOOP_CHOICES
     if name == "planner":
         from uamopt.control.planner import planners
 

@@ -37,10 +37,15 @@ from uamopt.study.reproduce.config import (
     CONFIGS,
     DEFAULT_SCHEME,
     FIGURES,
+    LOOP_FOLDERS,
+    LOOP_TITLES,
+    LOOPS,
     SCHEMES,
     Claim,
     Profile,
+    check_loop,
     config_scenario,
+    loop_scenario,
 )
 from uamopt.study.reproduce.fig13 import fig13_table
 from uamopt.study.reproduce.flights import Flight, fleet_rate
@@ -131,20 +136,56 @@ def _fmt(v: Any) -> str:
     return "—" if v is None else str(v)
 
 
+def _claim_rows(claims: list[Claim], loops: tuple[str, ...]) -> list[str]:
+    """The claims table: one row per claim; with two loops the Fig. 9-12 claims side by
+    side (measured, holds and why of each loop), the others once."""
+    def cells(c: Claim | None) -> list[str]:
+        if c is None:
+            return ["—", "—", "—"]
+        return [_fmt(c["measured"]), "yes" if c["holds"] else "**no**",
+                c["why"].replace("|", "/")]
+
+    if len(loops) == 1:
+        head = ["| # | claim | paper | measured | holds | why |", "|---|---|---|---|---|---|"]
+        return head + [f"| {i} | {c['claim']} | {_fmt(c['paper'])} | " + " | ".join(cells(c)) + " |"
+                       for i, c in enumerate(claims, 1)]
+    first, second = loops
+    other = {c["claim"]: c for c in claims if c.get("loop") == second}
+    t1, t2 = LOOP_TITLES[first], LOOP_TITLES[second]
+    lines = [f"| # | claim | paper | {t1}: measured | holds | {t2}: measured | holds | "
+             f"why ({t1}) | why ({t2}) |", "|---|---|---|---|---|---|---|---|---|"]
+    i = 0
+    for c in claims:
+        if c.get("loop") == second:
+            continue
+        i += 1
+        a, b = cells(c), cells(other.get(c["claim"]) if c.get("loop") == first else None)
+        lines.append(f"| {i} | {c['claim']} | {_fmt(c['paper'])} | {a[0]} | {a[1]} | {b[0]} | "
+                     f"{b[1]} | {a[2]} | {b[2]} |")
+    return lines
+
+
 def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict[str, float],
-            fig13_readings: dict[str, list[str]] | None = None) -> str:
-    n_ok = sum(c["holds"] for c in claims)
+            fig13_readings: dict[str, list[str]] | None = None,
+            loops: tuple[str, ...] = ("consistent",),
+            held: dict[str, tuple[int, int]] | None = None) -> str:
+    """``held``: per loop, (claims that hold, claims) counting the shared ones (Fig. 8, 13)."""
+    held = held or {loops[0]: (sum(c["holds"] for c in claims), len(claims))}
+    verdict = "; ".join(f"{held[lp][0]} of {held[lp][1]} claims hold with the {LOOP_TITLES[lp]}"
+                        for lp in loops)
     lines = [
         "# Reproduction of Sec. V (`uamopt reproduce`)", "",
         f"Profile **{params['profile']['name']}**, seed {params['seed']}, "
-        f"{params['workers']} worker(s); {n_ok} of {len(claims)} claims hold. "
+        f"{params['workers']} worker(s); {verdict}. "
         f"Total runtime {timing['total']:.0f} s. Every measured value below is computed by this "
         "run (`claims.json`); the paper's figures are empty boxes, so only its text is compared.",
-        "", "## Claims", "", "| # | claim | paper | measured | holds | why |", "|---|---|---|---|---|---|"]
-    for i, c in enumerate(claims, 1):
-        why = c["why"].replace("|", "/")
-        lines.append(f"| {i} | {c['claim']} | {_fmt(c['paper'])} | {_fmt(c['measured'])} | "
-                     f"{'yes' if c['holds'] else '**no**'} | {why} |")
+        "", "**Loops** (docs/planning.md, docs/reproduce.md): the Fig. 9-12 flights are flown "
+        + " and ".join(f"with the {LOOP_TITLES[lp]}" for lp in loops)
+        + ". The consistent loop is the scenario's own (P4 on the reachable set, goals "
+          "tracked as references in time, comfort terms); the paper-literal loop is "
+          "`scenario.paper_literal_loop` (P4 on the C1 ball over one slot, the goal a fixed "
+          "point, no comfort terms). Fig. 8 is not a flight and the Fig. 13 study flies the "
+          "scenario's own loop: their rows have no second value (—).", "", "## Claims", "", *_claim_rows(claims, loops)]
     if fig13_readings:
         lines += ["", "## Fig. 13: both readings", "",
                   "**Paper geometry** (the claims above): N aircraft per layer placed uniformly "
@@ -163,12 +204,27 @@ def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict
                          "(paper geometry)",
             "fig13-packed.png": "Fig. 13, second reading: layers packed at 1.1 d_safe"}
     for fname in FIGURES:
-        lines += [f"### {caps[fname]}", "", f"![{caps[fname]}]({fname})", ""]
+        if fname in LOOP_FIGURES:
+            for lp in loops:
+                rel = _loop_path(lp, fname)
+                cap = f"{caps[fname]}, {LOOP_TITLES[lp]}"
+                lines += [f"### {cap}", "", f"![{cap}]({rel})", ""]
+        else:
+            lines += [f"### {caps[fname]}", "", f"![{caps[fname]}]({fname})", ""]
     lines += ["## Parameters", "", "```json", json.dumps(params, indent=2, default=str), "```", "",
               "## Runtime [s]", "", "| part | seconds |", "|---|---|"]
     lines += [f"| {k} | {v:.1f} |" for k, v in timing.items()]
     lines += ["", "Method and tolerances: `docs/reproduce.md` and the `uamopt.study.reproduce` docstring."]
     return "\n".join(lines) + "\n"
+
+
+LOOP_FIGURES = ("fig9.png", "fig10.png", "fig11.png", "fig12.png")  # one set per loop
+
+
+def _loop_path(loop: str, name: str) -> str:
+    """Where a loop's Fig. 9-12 file goes, relative to ``out``."""
+    folder = LOOP_FOLDERS[loop]
+    return f"{folder}/{name}" if folder else name
 
 
 # ----------------------------------------------------------------------- reproduce
@@ -183,7 +239,7 @@ def fig8(sc: Scenario, folder: Path, *, quick: bool, seed: int,
 
 def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = None,
               progress: bool = True, profile: Profile | None = None,
-              scenario: Scenario | None = None) -> dict[str, Any]:
+              scenario: Scenario | None = None, loop: str = "both") -> dict[str, Any]:
     """Write every Sec. V figure, ``report.md`` and ``claims.json`` into ``out``.
 
     Parameters
@@ -196,12 +252,18 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     progress : progress bars on stderr (Fig. 8, the flights, the studies).
     profile : overrides ``quick`` (tests use :data:`TINY`).
     scenario : the base scenario (default: the paper preset).
+    loop : the loop of the Fig. 9-12 flights: ``consistent`` (the scenario's own),
+        ``paper`` (:func:`uamopt.scenario.paper_literal_loop`) or ``both`` (default;
+        ``report.md`` shows them side by side). Each claim in ``claims.json`` records
+        its ``loop`` (null for Fig. 8, which is not a flight).
 
     Returns
     -------
     dict
-        ``{"claims": [...], "files": {...}, "timing_s": {...}, "profile": ...}``.
+        ``{"claims": [...], "files": {...}, "timing_s": {...}, "profile": ..., "loops": [...]}``.
     """
+    check_loop(loop)
+    loops = LOOPS if loop == "both" else (loop,)
     t_all = time.perf_counter()
     prof = profile or (reproduce_config.QUICK if quick else reproduce_config.FULL)
     sc = scenario or default_scenario()
@@ -212,43 +274,36 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
 
     t0 = time.perf_counter()
     _log.info("reproduce (%s): Fig. 8, delay bounds and their Monte-Carlo check", prof.name)
-    claims = fig8(sc, out / "fig8", quick=prof.delay_quick, seed=seed, progress=progress)
+    shared = [{**c, "loop": None} for c in fig8(sc, out / "fig8", quick=prof.delay_quick,
+                                                 seed=seed, progress=progress)]
     timing["fig8 (delay bounds + Monte Carlo)"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
     seeds = list(range(seed, seed + prof.n_seeds_flights))
     jobs = [(c, s, seed) for c in CONFIGS for s in SCHEMES]
     jobs += [(c, DEFAULT_SCHEME, s) for c in CONFIGS for s in seeds[1:]]
-    _log.info("reproduce: Fig. 9-12, %d flights of %g s on %d worker(s)", len(jobs),
-              prof.flight_s, nw)
-    with progress_bar("Fig. 9-12 flights", len(jobs), enabled=progress) as bar:
-        flights = fly(sc, jobs, duration_s=prof.flight_s, planner=prof.planner, workers=nw,
-                      done=bar.advance)
     jam = config_scenario(sc, "interference").interference
     assert jam is not None  # the "interference" configuration always has an interferer
-    timing["fig9-12 flights"] = time.perf_counter() - t0
-    rows = [(c, s, time_stamp(t), _fmt_rate(r)) for c in CONFIGS for s in SCHEMES
-            for t, r in zip(flights[(c, s, seed)].t_s, fleet_rate(flights[(c, s, seed)]),
-                            strict=True)]
-    files = {"fig9_rates": atomic_write_csv(out / "fig9_rates.csv",
-                                            ["case", "scheme", "t_s", "mean_rate_mbps"], rows)}
-    claims += fig9_claims(flights, seed, point_xy(jam.position_m))
-    claims += fig10_claims(flights, seeds)
-    main = flights[("airborne", DEFAULT_SCHEME, seed)]
-    claims += fig11_claims(main, [flights[("airborne", DEFAULT_SCHEME, s)] for s in seeds],
-                           tuple(sc.layers.speeds_mps))
-    claims += fig12_claims(main)
-    files["fig9"] = _plot_fig9(out / "fig9.png", flights, seed)
-    files["fig10"] = _plot_fig10(out / "fig10.png", flights, seed, tuple(sc.layers.heights_m))
-    files["fig11"] = _plot_fig11(out / "fig11.png", main)
-    files["fig12"] = _plot_fig12(out / "fig12.png", main)
-
+    files: dict[str, Path] = {}
+    by_loop: dict[str, list[Claim]] = {}
+    flight_wall = 0.0
+    for lp in loops:
+        t0 = time.perf_counter()
+        _log.info("reproduce: Fig. 9-12 (%s), %d flights of %g s on %d worker(s)",
+                  LOOP_TITLES[lp], len(jobs), prof.flight_s, nw)
+        with progress_bar(f"Fig. 9-12 flights ({LOOP_TITLES[lp]})", len(jobs),
+                          enabled=progress) as bar:
+            flights = fly(loop_scenario(sc, lp), jobs, duration_s=prof.flight_s,
+                          planner=prof.planner, workers=nw, done=bar.advance)
+        timing[f"fig9-12 flights ({LOOP_TITLES[lp]})"] = time.perf_counter() - t0
+        flight_wall += sum(f.wall_s for f in flights.values())
+        by_loop[lp] = [{**c, "loop": lp} for c in _flight_claims(flights, seed, seeds, jam, sc)]
+        files.update(_flight_files(out, lp, flights, seed, sc))
     t0 = time.perf_counter()
     _log.info("reproduce: Fig. 13, the IPR sweep over fleet sizes on the paper geometry (resumable study)")
     pooled = run_fig13(sc, out / "fig13", prof, seed, workers=nw, progress=progress,
                        geometry="paper")
     timing["fig13 study (paper geometry)"] = time.perf_counter() - t0
-    claims += fig13_claims(pooled)
+    fig13 = [{**c, "loop": "consistent"} for c in fig13_claims(pooled)]  # its own loop
     files["fig13"] = _plot_fig13(out / "fig13.png", pooled,
                                  ", paper geometry: N per layer in [0, 2000] m")
     t0 = time.perf_counter()
@@ -265,15 +320,60 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
                       [{"n_per_layer": n, "switching": sw, **v} for (n, sw), v in sorted(pooled.items())])
 
     timing["total"] = time.perf_counter() - t_all
-    params = {"profile": asdict(prof), "seed": seed, "workers": nw,
-              "flight_wall_s": round(sum(f.wall_s for f in flights.values()), 2),
-              "scenario": instance_mapping(sc), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, "
-                                                    f"Python {platform.python_version()}"}
+    claims = shared + [c for lp in loops for c in by_loop[lp]] + fig13
+    held = {lp: (sum(c["holds"] for c in shared + by_loop[lp] + fig13),
+                 len(shared) + len(by_loop[lp]) + len(fig13)) for lp in loops}
+    params = {"profile": asdict(prof), "seed": seed, "workers": nw, "loops": list(loops),
+              "flight_wall_s": round(flight_wall, 2),
+              "scenario": instance_mapping(sc),
+              "paper_loop_changes": _paper_loop_changes(sc) if "paper" in loops else None,
+              "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, "
+                         f"Python {platform.python_version()}"}
     files["claims"] = atomic_write_json(out / "claims.json", claims)
-    files["report"] = atomic_write_text(out / "report.md", _report(out, claims, params, timing, readings))
+    files["report"] = atomic_write_text(out / "report.md", _report(out, claims, params, timing,
+                                                                  readings, loops, held))
     files["fig8"] = out / "fig8" / "fig8.png"
     return {"claims": claims, "files": {k: str(v) for k, v in files.items()},
-            "timing_s": {k: round(v, 2) for k, v in timing.items()}, "profile": prof.name}
+            "timing_s": {k: round(v, 2) for k, v in timing.items()}, "profile": prof.name,
+            "loops": list(loops)}
+
+
+def _flight_claims(flights: dict, seed: int, seeds: list[int], jam: Any,
+                   sc: Scenario) -> list[Claim]:
+    """The Fig. 9-12 claims of one loop's flights."""
+    main = flights[("airborne", DEFAULT_SCHEME, seed)]
+    return (fig9_claims(flights, seed, point_xy(jam.position_m)) + fig10_claims(flights, seeds)
+            + fig11_claims(main, [flights[("airborne", DEFAULT_SCHEME, s)] for s in seeds],
+                           tuple(sc.layers.speeds_mps))
+            + fig12_claims(main))
+
+
+def _flight_files(out: Path, loop: str, flights: dict, seed: int,
+                  sc: Scenario) -> dict[str, Path]:
+    """``fig9_rates.csv`` and Figs. 9-12 of one loop (:data:`LOOP_FOLDERS`)."""
+    folder = out / LOOP_FOLDERS[loop] if LOOP_FOLDERS[loop] else out
+    folder.mkdir(parents=True, exist_ok=True)
+    tag = "" if not LOOP_FOLDERS[loop] else f"{loop}_"
+    rows = [(c, s, time_stamp(t), _fmt_rate(r)) for c in CONFIGS for s in SCHEMES
+            for t, r in zip(flights[(c, s, seed)].t_s, fleet_rate(flights[(c, s, seed)]),
+                            strict=True)]
+    main = flights[("airborne", DEFAULT_SCHEME, seed)]
+    return {
+        f"{tag}fig9_rates": atomic_write_csv(folder / "fig9_rates.csv",
+                                             ["case", "scheme", "t_s", "mean_rate_mbps"], rows),
+        f"{tag}fig9": _plot_fig9(folder / "fig9.png", flights, seed),
+        f"{tag}fig10": _plot_fig10(folder / "fig10.png", flights, seed,
+                                   tuple(sc.layers.heights_m)),
+        f"{tag}fig11": _plot_fig11(folder / "fig11.png", main),
+        f"{tag}fig12": _plot_fig12(folder / "fig12.png", main),
+    }
+
+
+def _paper_loop_changes(sc: Scenario) -> dict[str, Any]:
+    """The settings :func:`uamopt.scenario.paper_literal_loop` changes, before -> after."""
+    a, b = instance_mapping(sc), instance_mapping(loop_scenario(sc, "paper"))
+    return {f"{sec}.{k}": [a.get(sec, {}).get(k), v] for sec in ("planning", "cpf")
+            for k, v in (b.get(sec) or {}).items() if (a.get(sec) or {}).get(k) != v}
 
 
 def _fmt_rate(r: float) -> str:

@@ -16,7 +16,10 @@ the figures, ``report.md`` and ``claims.json``.
     fig13-packed.png      the second reading: layers packed at >= 1.1 d_safe (fig13-packed/)
     fig13/                the sweep behind Fig. 13 (uamopt.study: study.toml, instances/,
                           results/ with study.json, cases/*.json, results.csv; resumable)
-    claims.json           one entry per claim of Sec. V and the abstract
+    paper-loop/           fig9_rates.csv, fig9.png ... fig12.png of the paper-literal loop
+                          (``loop="both"`` or ``"paper"``; the default loop's are above)
+    claims.json           one entry per claim of Sec. V and the abstract (and per loop
+                          for Figs. 9-12: ``loop`` = consistent | paper | null)
     report.md             claim by claim, the figures, parameters and runtimes
 
 Every ``measured`` value is computed from this run's flights and bounds; nothing is
@@ -68,11 +71,13 @@ from uamopt.study.reproduce.config import (
     DEFAULT_SCHEME,
     FIGURES,
     FULL,
+    LOOPS,
     QUICK,
     SCHEMES,
     TINY,
     Profile,
     config_scenario,
+    loop_scenario,
     scheme_cases,
 )
 from uamopt.study.reproduce.fig13 import (
@@ -86,7 +91,8 @@ from uamopt.study.reproduce.fig13 import (
 )
 from uamopt.study.reproduce.flights import Flight, fly
 
-__all__ = ["CONFIGS", "DEFAULT_SCHEME", "FIGURES", "SCHEMES", "FULL", "QUICK", "TINY", "Flight", "Profile", "config_scenario", "fig8_claims",
+__all__ = ["CONFIGS", "DEFAULT_SCHEME", "FIGURES", "LOOPS", "SCHEMES", "FULL", "QUICK", "TINY", "Flight", "Profile", "config_scenario", "fig8_claims",
            "fig9_claims", "fig10_claims", "fig11_claims", "fig12_claims", "fig13_claims",
-           "fig13_fleet", "fig13_aircraft", "fig13_table", "FIG13_GEOMETRIES", "fly", "run_fig13",
+           "fig13_fleet", "fig13_aircraft", "fig13_table", "FIG13_GEOMETRIES", "fly", "loop_scenario",
+           "run_fig13",
            "scheme_cases", "write_fig13_study"]

@@ -7,7 +7,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from uamopt.scenario import Scenario, from_mapping
+from uamopt.errors import InputError
+from uamopt.scenario import Scenario, from_mapping, paper_literal_loop
 from uamopt.study.channel import PAPER_STATIONARY, RESOLUTIONS
 from uamopt.study.spec import instance_mapping
 
@@ -38,6 +39,13 @@ SCHEMES: tuple[str, ...] = ("continuous", "fixed", *(f"discrete {r}" for r in RE
 FINE = ("discrete pi/3", "discrete pi/4", "discrete pi/6", "discrete pi/12")  # "<= pi/3"
 DEFAULT_SCHEME = "discrete pi/3"  # the scheme of the Fig. 10-12 flights
 CONFIGS: tuple[str, ...] = ("airborne", "interference", "stationary")
+# The loops the Fig. 9-12 flights are measured with (docs/reproduce.md): the scenario's
+# own (by default the kinematically consistent loop of docs/planning.md) and the
+# paper's, literally (scenario.paper_literal_loop); "both" measures each.
+LOOPS: tuple[str, ...] = ("consistent", "paper")
+LOOP_CHOICES: tuple[str, ...] = ("both", *LOOPS)
+LOOP_TITLES = {"consistent": "consistent loop", "paper": "paper-literal loop"}
+LOOP_FOLDERS = {"consistent": "", "paper": "paper-loop"}  # where its Fig. 9-12 files go
 CONFIG_TITLES = {"airborne": "(a) airborne RIS", "interference": "(b) airborne RIS + interference",
                  "stationary": "(c) stationary RIS"}
 PAPER_INTERFERER = ((800.0, 100.0), 1.0)
@@ -78,6 +86,23 @@ def override(sc: Scenario, **sections: dict[str, Any] | None) -> Scenario:
         cur = data.get(sec)
         data[sec] = {**(cur if isinstance(cur, dict) else {}), **fields}
     return from_mapping(data, source="reproduce")
+
+
+def check_loop(name: str) -> None:
+    """InputError (field ``--loop``) unless ``name`` is one of :data:`LOOP_CHOICES`."""
+    if name not in LOOP_CHOICES:
+        raise InputError(f"unknown loop {name!r}; known: {', '.join(LOOP_CHOICES)}",
+                         field="--loop")
+
+
+def loop_scenario(sc: Scenario, loop: str) -> Scenario:
+    """``sc`` flown with one of :data:`LOOPS`: ``consistent`` is ``sc`` as given,
+    ``paper`` its paper-literal loop (:func:`uamopt.scenario.paper_literal_loop`)."""
+    if loop == "consistent":
+        return sc
+    if loop == "paper":
+        return paper_literal_loop(sc)
+    raise ValueError(f"unknown loop {loop!r}; known: {', '.join(LOOPS)}")
 
 
 def config_scenario(sc: Scenario, config: str) -> Scenario:
