@@ -312,9 +312,9 @@ def reproduce(
     with recording(out, "uamopt reproduce", resumable=True):  # Fig. 13's sweep resumes
         res = run(out, quick=quick, seed=seed, workers=workers,
                   progress=show_progress(progress), loop=loop)
-    held = sum(bool(c["holds"]) for c in res["claims"])
-    typer.echo(f"{out}/report.md: {held} of {len(res['claims'])} claims hold "
-               f"({res['timing_s'].get('total', float('nan')):.0f} s)")
+    held = "; ".join(f"{h} of {n} claims hold with the {lp} loop"
+                     for lp, (h, n) in res["held"].items())
+    typer.echo(f"{out}/report.md: {held} ({res['timing_s'].get('total', float('nan')):.0f} s)")
 
 
 #: metavars by parameter name: what the value is, not its Python type

@@ -260,7 +260,8 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     Returns
     -------
     dict
-        ``{"claims": [...], "files": {...}, "timing_s": {...}, "profile": ..., "loops": [...]}``.
+        ``{"claims": [...], "files": {...}, "timing_s": {...}, "profile": ..., "loops": [...],
+        "held": {loop: [claims that hold, claims]}}`` (Fig. 8 and 13 counted in each loop).
     """
     check_loop(loop)
     loops = LOOPS if loop == "both" else (loop,)
@@ -335,7 +336,7 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     files["fig8"] = out / "fig8" / "fig8.png"
     return {"claims": claims, "files": {k: str(v) for k, v in files.items()},
             "timing_s": {k: round(v, 2) for k, v in timing.items()}, "profile": prof.name,
-            "loops": list(loops)}
+            "loops": list(loops), "held": {lp: list(v) for lp, v in held.items()}}
 
 
 def _flight_claims(flights: dict, seed: int, seeds: list[int], jam: Any,
