@@ -87,7 +87,7 @@ def test_reproduce_writes_every_file(tmp_path: Path) -> None:
     for part in ("Fig. 8", "Fig. 9(a)", "Fig. 9(b)", "Fig. 9(c)", "Fig. 10", "Fig. 11",
                  "Fig. 12", "Fig. 13", "Abstract: the communication load",
                  "Abstract: the time of safe separation"):
-        assert any(part in t for t in texts), part
+        assert any(part in t for t, _ in texts), part
     # the Fig. 13 sweep is a study folder, resumable: a second run recomputes no case
     from uamopt.study import load_study, run
 
