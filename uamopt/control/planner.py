@@ -31,7 +31,8 @@
   starts past ``airspace.x_max_m``) is not planned: it leaves before the goal would be
   due, so no goal of the airspace exists for it. It keeps its previous goals (a
   reference flies at the layer speed after its due time: no change of control law in
-  the last seconds) and counts as status ``exiting``, not as a planner failure. The slot record lists every planned
+  the last seconds) and counts as status ``exiting``, not as a planner failure.
+* **Slot record.** It lists every planned
   goal (``goals``: aircraft, x [m], due time [s]) and counts the goals outside the
   reachable set of the whole acceleration set (``out_of_reach``). A reference goal
   stands until it falls due: a pair (same carrier, same served aircraft) whose goals
@@ -274,6 +275,11 @@ class Planner:
         st.goal[:] = np.nan
         for a in (st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0):
             a[:] = np.nan
+
+        def restore(who: list[int]) -> None:  # these aircraft keep their previous goals
+            for arr, old in zip((st.goal, st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0), keep,
+                                strict=True):
+                arr[who] = old[who]
         statuses: dict[str, int] = {}
         obj, t_solve, failures, out_of_reach = 0.0, 0.0, 0, 0
         goals: list[list[float]] = []
@@ -289,10 +295,7 @@ class Planner:
                     and keep[1][k] > t_s + eps and (fixed or keep[1][i] > t_s + eps)):
                 # the same pair with goals not yet due: they stand (a goal is a position
                 # with a due time, re-planned when it falls due or the pair changes)
-                for a in ([k] if fixed else [i, k]):
-                    for arr, old in zip((st.goal, st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0),
-                                        keep, strict=True):
-                        arr[a] = old[a]
+                restore([k] if fixed else [i, k])
                 statuses["kept"] = statuses.get("kept", 0) + 1
                 continue
             ris_xy = (self.sc.ris.stationary_position_m if fixed else st.pos[i])
@@ -312,10 +315,7 @@ class Planner:
                                 continuation=cont)
                 if x_max is not None and np.any(model.moving & (model.lower > x_max)):
                     # it leaves the airspace before the goal is due (module docstring)
-                    for a in who:
-                        for arr, old in zip((st.goal, st.goal_due, st.ref_t0, st.ref_x0,
-                                             st.ref_v0), keep, strict=True):
-                            arr[a] = old[a]
+                    restore(who)
                     statuses["exiting"] = statuses.get("exiting", 0) + 1
                     t_solve += time.perf_counter() - t0
                     continue
@@ -348,10 +348,7 @@ class Planner:
                 self._pair_of[int(k)] = int(i)
             else:
                 failures += 1
-                for a in who:
-                    for arr, old in zip((st.goal, st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0),
-                                        keep, strict=True):
-                        arr[a] = old[a]
+                restore(who)
                 events.append(dict(t_s=t_s, step=st.step, type="planner_failure", aircraft=int(k),
                                    carrier=int(i), status=status, message=msg))
         rec = dict(t_s=t_s, step=st.step, backend=self.backend_name, n_pairs=int(served.size),
