@@ -171,7 +171,8 @@ def _fig13(sc: Scenario, tmp: Path, seed: int = 0) -> list[dict]:
 
 def test_fig13_claims_are_computed(tmp_path: Path) -> None:
     base = _fig13(_sc(**DENSE), tmp_path / "a")
-    pert = {"spacing": _fig13(_sc(**{**DENSE, "aircraft.generator.spacing_m": 121.0}), tmp_path / "b"),
+    # 124 m: switching changes the 5-per-layer t_dur(IPR=1) (at 121 m it did not)
+    pert = {"spacing": _fig13(_sc(**{**DENSE, "aircraft.generator.spacing_m": 124.0}), tmp_path / "b"),
             "seed": _fig13(_sc(**DENSE), tmp_path / "c", seed=1)}
     _assert_all_change(base, pert, {"with 5": "spacing", "Abstract": "spacing", "": "seed"})
 
