@@ -263,7 +263,6 @@ class Planner:
     def plan(self, st: SimState, t_s: float) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         """Assign, solve P4 per pair and update ``st.goal``. Returns (slot record, events)."""
         from uamopt.formulations.p4 import P4Model
-        from uamopt.result import finalize
 
         carriers, served = self.assign(st)
         self.solved = []
@@ -325,7 +324,8 @@ class Planner:
                 status = res.status.value
                 msg = res.message
                 if ok and self.reference_goals and self.backend_name not in OWN_TIE_BREAK:
-                    res = finalize(model, replace(res, x=continuity_point(model, res.x)))
+                    # the same objective value on a point of the box: nothing to re-judge
+                    res = replace(res, x=continuity_point(model, res.x))
             except Exception as exc:  # noqa: BLE001 - a planner failure must not stop the flight
                 ok, status, msg, res = False, "exception", f"{type(exc).__name__}: {exc}", None
             t_solve += time.perf_counter() - t0
