@@ -233,7 +233,8 @@ def test_observers_see_the_loop_and_change_nothing() -> None:
     assert any(c for _, c in w.conflicts) and log.events_of("conflict_start")
     assert [r for r, _ in w.slots] == log.slots and len(w.slots) == n // chi
     for rec, solved in w.slots:
-        kept = rec["status"].get("kept", 0)
+        # pairs kept (goals not due) or leaving the airspace are not solved (docs/planning.md)
+        kept = rec["status"].get("kept", 0) + rec["status"].get("exiting", 0)
         assert len(solved) == rec["n_pairs"] - kept
         for i, k, model in solved:  # the planner's own pairs and models
             assert model.x_now[1] == pytest.approx(log.pos[rec["step"], k, 0])
