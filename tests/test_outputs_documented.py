@@ -3,7 +3,7 @@
 Each command runs once on a small input (a few seconds each) through ``python -m uamopt``,
 as a user would; then every CSV / JSON / JSON Lines file it wrote is checked by
 :func:`outputs_dictionary.undocumented`. ``uamopt reproduce``'s files are checked in
-``tests/test_reproduce.py`` on its TINY run.
+``tests/study/test_reproduce.py`` on its TINY run.
 """
 
 from __future__ import annotations

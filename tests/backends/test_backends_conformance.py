@@ -21,7 +21,7 @@ from uamopt.backends.settings import check_settings
 from uamopt.errors import InputError
 from uamopt.result import Result, Status, finalize
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAIRS = [(name, fam) for name in backends.names() for fam in backends.get(name).families]
 
 

@@ -15,7 +15,7 @@ from uamopt.formulations import build, cpf_qp
 from uamopt.formulations.cpf_condensed import CondensedCpf
 from uamopt.result import Status
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FILES = sorted((ROOT / "problems" / "cpf_qp").glob("*.toml"))
 HIGH = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 200000}  # OSQP polished (default)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from test_fuzz_inputs import assert_refused, run_cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 S = 'schema = "uamopt.problem/1"\n'
 SHORT = S + "[time]\nduration_s = 1.0\n"
 

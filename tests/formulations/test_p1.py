@@ -12,7 +12,7 @@ from uamopt.errors import InputError
 from uamopt.physics import channel as ch
 from uamopt.result import Status
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 P1_FILES = sorted((ROOT / "problems" / "p1").glob("*.toml"))
 
 

@@ -11,7 +11,7 @@ from uamopt import backends, formulations, scenario
 from uamopt.backends import pso_
 from uamopt.result import Status
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _p4():

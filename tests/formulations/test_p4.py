@@ -14,7 +14,7 @@ from uamopt.formulations.p4 import P4Model
 from uamopt.physics import channel as ch
 from uamopt.result import Status
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 P4_FILES = sorted((ROOT / "problems" / "p4").glob("*.toml"))
 # the paper's C1 ball over one slot (35 m): a lattice point is always reachable there
 PAPER_FILES = [p for p in P4_FILES if not p.stem.startswith("dynamics-")]

@@ -22,7 +22,7 @@ from uamopt.cli.study import run_study
 from uamopt.errors import InputError
 from uamopt.study import TIMING_COLUMNS, expand, load_study, run
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 INSTANCE = """\
 schema = "uamopt.problem/1"

@@ -42,7 +42,7 @@ def test_bad_netcalc_input(tmp_path: Path, name: str, body: str, field: str, wor
 
 
 def test_problem_files_load() -> None:
-    root = Path(__file__).resolve().parents[1] / "problems" / "netcalc"
+    root = Path(__file__).resolve().parents[2] / "problems" / "netcalc"
     assert scenario.load(root / "paper.toml").netcalc == scenario.default().netcalc
     assert scenario.load(root / "paper-service-model.toml").netcalc.service_model == "paper"
 

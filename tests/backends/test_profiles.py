@@ -10,7 +10,7 @@ from uamopt import backends
 from uamopt.backends import profiles
 from uamopt.errors import InputError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FILES = sorted((ROOT / "solvers").glob("*.toml"))
 HEAD = 'schema = "uamopt.solver/1"\n'
 

@@ -15,7 +15,7 @@ from uamopt.errors import InputError
 from uamopt.formulations import build, p2, p3
 from uamopt.physics import channel as chan
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 P2_FILES = sorted((ROOT / "problems" / "p2").glob("*.toml"))
 P3_FILES = sorted((ROOT / "problems" / "p3").glob("*.toml"))
 IPOPT_OPTS = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",

@@ -27,7 +27,7 @@ from uamopt.formulations import build, cpf_qp
 from uamopt.physics.safety import horizontal_safe_distance
 from uamopt.result import Status
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FILES = sorted((ROOT / "problems" / "cpf_qp").glob("*.toml"))
 OSQP_HIGH = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 200000}
 CLARABEL = {"solver": "CLARABEL", "tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}

@@ -20,7 +20,7 @@ from uamopt import backends, formulations, scenario
 from uamopt.backends import Backend, profiles, registry
 from uamopt.result import FEAS_TOL, Result, Status
 
-PKG = Path(__file__).resolve().parents[1] / "uamopt"
+PKG = Path(__file__).resolve().parents[2] / "uamopt"
 
 
 class Square:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FILES = sorted((ROOT / "problems" / "p1").glob("*.toml")) + sorted(
     (ROOT / "problems" / "p4").glob("*.toml"))
 APPLICABLE = {"p1": ["ipopt", "pso"], "p4": ["lattice", "pso", "ipopt"]}
