@@ -176,6 +176,17 @@ def _inputs_model(scn, batch, **kw):
     return md
 
 
+def _models(scn, batch, md):
+    """The full-space model and the inputs model (``md`` updated in place when given) of one step."""
+    full = cpf_qp.CpfQp(scn, batch.m)
+    full.update(batch)
+    if md is None:
+        md = _inputs_model(scn, batch)
+    else:
+        md.update(batch)
+    return full, md
+
+
 def _agree_inputs(md, r, full, ref):
     """As :func:`_agree`, between the inputs model's answer and OSQP's on the full space."""
     assert r.status is Status.OPTIMAL and ref.status is Status.OPTIMAL
@@ -213,12 +224,7 @@ def test_inputs_model_receding_steps_with_references(m, gap):
             batch, goal_x_ref=batch.pos[:, :1] + (batch.vel[:, :1] + 2.0) * kt,
             speed_ref=np.where(rng.uniform(size=(m, n)) < 0.5, 50.0, np.nan),
             accel_prev=rng.uniform(-1.0, 1.0, (m, 2)))
-        full = cpf_qp.CpfQp(scn, m)
-        full.update(batch)
-        if md is None:
-            md = _inputs_model(scn, batch)
-        else:
-            md.update(batch)
+        full, md = _models(scn, batch, md)
         r = get("daqp").solve(md, {})
         _agree_inputs(md, r, full, get("osqp").solve(full, HIGH))
         counts.append((r.extras["n_warm"], r.extras["n_daqp"]))
@@ -329,10 +335,5 @@ def test_inputs_model_follows_pattern_changes_between_steps():
     md = None
     for shift in (0, 5, 11):
         batch = _with_patterns(base, (np.arange(m) + shift) % 16)
-        full = cpf_qp.CpfQp(scn, m)
-        full.update(batch)
-        if md is None:
-            md = _inputs_model(scn, batch)
-        else:
-            md.update(batch)
+        full, md = _models(scn, batch, md)
         _agree_inputs(md, get("daqp").solve(md, {}), full, get("osqp").solve(full, HIGH))
