@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +34,22 @@ def run_uamopt(*args: object) -> int:
     finally:
         sys.argv = argv
     return 0
+
+
+@contextlib.contextmanager
+def folder_lock_held(folder: Path) -> Iterator[subprocess.Popen[str]]:
+    """Another process holds ``uamopt.io.folder_lock`` on ``folder`` while the block runs."""
+    code = ("import sys, time\nfrom pathlib import Path\nfrom uamopt.io import folder_lock\n"
+            "with folder_lock(Path(sys.argv[1])):\n    print('held', flush=True)\n"
+            "    time.sleep(60)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(folder)], stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+        yield proc
+    finally:
+        proc.kill()
+        proc.wait()
 
 
 @pytest.fixture

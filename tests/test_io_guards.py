@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import folder_lock_held
 
 from uamopt.errors import InputError
 from uamopt.io import check_out_dir, split_timings
@@ -74,18 +75,9 @@ def test_temp_files_are_recognised(tmp_path: Path) -> None:
 def test_folder_lock_refuses_a_second_holder(tmp_path: Path) -> None:
     from uamopt.io import folder_lock
 
-    code = ("import sys, time\nfrom pathlib import Path\nfrom uamopt.io import folder_lock\n"
-            "with folder_lock(Path(sys.argv[1])):\n    print('held', flush=True)\n"
-            "    time.sleep(60)\n")
-    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE,
-                            text=True)
-    try:
-        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+    with folder_lock_held(tmp_path) as proc:
         with pytest.raises(InputError, match=f"pid {proc.pid}"):
             with folder_lock(tmp_path):
                 pass
-    finally:
-        proc.kill()
-        proc.wait()
     with folder_lock(tmp_path):  # a killed holder leaves no stale lock
         pass

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import folder_lock_held
 from test_fuzz_inputs import assert_refused, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -121,22 +122,10 @@ def test_study_ignores_a_leftover_temp_file(tmp_path: Path) -> None:
 
 def test_two_studies_into_one_folder(tmp_path: Path) -> None:
     f, out = _study(tmp_path), tmp_path / "out"
-    from uamopt.io import folder_lock
-
-    code = ("import sys, time\nfrom pathlib import Path\nfrom uamopt.io import folder_lock\n"
-            "with folder_lock(Path(sys.argv[1])):\n    print('held', flush=True)\n"
-            "    time.sleep(60)\n")
-    proc = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE,
-                            text=True)
-    try:
-        assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+    with folder_lock_held(out):
         code_, _, err = run_cli("study", str(f), "--out", str(out), "--no-progress")
         assert_refused(code_, err, "a second study into a locked folder")
         assert "another uamopt run" in err
-    finally:
-        proc.kill()
-        proc.wait()
-    assert folder_lock  # the lock is the one of uamopt.io
 
 
 def test_workers_exit_when_the_coordinator_dies(tmp_path: Path) -> None:
