@@ -68,7 +68,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from scipy.special import pdtrc
 
 if TYPE_CHECKING:
     from uamopt.scenario import Netcalc
@@ -222,6 +221,8 @@ def sojourn_ccdf_union(x: np.ndarray, loads_mbps: np.ndarray, packet_mb: float,
     largest load) is below 1e-12 keep that bound instead of an exact tail, so the sum
     stays an upper bound and stays non-decreasing in the load.
     """
+    from scipy.special import pdtrc  # here: importing the scenario module must not pay for it
+
     x = np.asarray(x, dtype=float)
     lam = np.asarray(loads_mbps, dtype=float) / packet_mb
     du = step_s if step_s is not None else packet_mb / rate_mbps
