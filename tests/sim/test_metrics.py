@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from uamopt.sim import metrics
 
@@ -98,3 +99,84 @@ def test_min_separation_3d_by_hand() -> None:
     d, d_sw = metrics.min_separation_3d(pos, act, sw)
     assert d == pytest.approx(np.hypot(20.0, 50.0))  # below the level pair's 70 m
     assert d_sw == pytest.approx(np.hypot(20.0, 50.0))
+
+
+def _random_trace(rng, n_t, n):
+    """Positions on a coarse grid (ties in x and h), random velocities, some aircraft
+    inactive (NaN state, as after leaving the airspace), some with d_safe = 0."""
+    pos = np.round(rng.uniform(0.0, 300.0, (n_t, n, 2)) / 10.0) * 10.0
+    vel = np.round(rng.uniform(-20.0, 60.0, (n_t, n, 2)))
+    act = rng.random((n_t, n)) < 0.8
+    pos[~act] = np.nan
+    vel[~act] = np.nan
+    ds = rng.choice([0.0, 40.0, 80.0, 150.0], size=(n_t, n))
+    return pos, vel, act, ds
+
+
+@pytest.mark.parametrize("look_ahead_s", [0.0, 2.0])
+def test_trace_conflicts_equal_the_detector_sample_by_sample(look_ahead_s) -> None:
+    """The trace-wide search of the metrics finds, at every sample and look-ahead, the
+    pairs of the simulator's detector (physics.safety.conflict_pairs, another search)."""
+    from uamopt.physics.safety import conflict_pairs, pair_codes
+
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        n = int(rng.integers(0, 12))
+        pos, vel, act, ds = _random_trace(rng, 6, n)
+        got = metrics.trace_conflicts(pos, vel, act, ds, c_vert_s=1.0, vertical_min_m=30.0,
+                                      look_ahead_s=look_ahead_s)
+        assert len(got) == 6
+        for k in range(6):
+            p, v = np.nan_to_num(pos[k]), np.nan_to_num(vel[k])
+            want = [pair_codes(*conflict_pairs(p + v * tau, v, ds[k], c_vert=1.0,
+                                               vertical_min_m=30.0, active=act[k]), n)
+                    for tau in np.arange(0.0, look_ahead_s + 1e-9, 0.5)]
+            assert got[k].tolist() == np.unique(np.concatenate(want)).tolist()
+
+
+def test_min_separation_3d_equals_all_pairs() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        n_t, n = int(rng.integers(1, 5)), int(rng.integers(0, 9))
+        pos, _, act, _ = _random_trace(rng, n_t, n)
+        sw = act & (rng.random((n_t, n)) < 0.3)
+        d_all, d_sw = np.inf, np.inf
+        for k in range(n_t):
+            for i in range(n):
+                for j in range(i + 1, n):
+                    if act[k, i] and act[k, j]:
+                        d = float(np.hypot(*(pos[k, i] - pos[k, j])))
+                        d_all = min(d_all, d)
+                        if sw[k, i] or sw[k, j]:
+                            d_sw = min(d_sw, d)
+        got = metrics.min_separation_3d(pos, act, sw)
+        assert got == pytest.approx((d_all, d_sw), rel=1e-12)
+
+
+def test_metrics_recompute_the_events_of_an_overcrowded_flight() -> None:
+    """problems/scenario/overcrowded.toml (shortened): the episodes the metrics recompute
+    from the trajectories are the conflict episodes the simulator logged."""
+    from uamopt import scenario
+    from uamopt._toml import read_toml
+    from uamopt.sim import Simulator
+
+    data = read_toml(ROOT / "problems" / "scenario" / "overcrowded.toml")
+    data["time"] = {"duration_s": 6.0}
+    sc = scenario.from_mapping(data)
+    log = Simulator(sc, planner="none").run()
+    codes = metrics.trace_conflicts(log.pos, log.vel, log.active, log.d_safe,
+                                    c_vert_s=log.c_vert_s, vertical_min_m=log.vertical_min_m)
+    got = sorted((e["code"], e["start"], e["n_samples"]) for e in metrics.episodes(codes, log.dt_s))
+    n = log.n_aircraft
+    starts, want = {}, []
+    for e in log.events:
+        if "leader" not in e:
+            continue
+        code = min(e["aircraft"], e["leader"]) * n + max(e["aircraft"], e["leader"])
+        if e["type"] == "conflict_start":
+            starts[code] = e["step"]
+        elif e["type"] in ("conflict_end", "conflict_open_at_end"):
+            want.append((code, starts.pop(code), round(e["duration_s"] / log.dt_s)))
+    assert len(want) >= 10, "the overcrowded start must give conflicts"
+    assert got == sorted(want)
+    assert metrics.summary(log)["n_conflicts"] == len(want)

@@ -59,11 +59,9 @@ from numpy.typing import NDArray
 from uamopt.fleet import SWITCHING
 from uamopt.io import mbps
 from uamopt.physics.safety import (
-    conflict_pairs,
     effective_layers,
     layer_neighbours,
-    nearest_distance,
-    pair_codes,
+    separation_requirements,
 )
 
 __all__ = [
@@ -145,26 +143,68 @@ def ipr_curve(durations_s, t_durs=DEFAULT_T_DUR) -> dict[float, float]:
 
 def trace_conflicts(pos, vel, active, d_safe, *, c_vert_s: float, vertical_min_m: float,
                     look_ahead_s: float = 0.0, tau_step_s: float = 0.5) -> list[NDArray[np.int64]]:
-    """Pair codes (:func:`pair_codes`) in 3-D conflict at each sample of a trace ``[T, N, ...]``.
+    """Pair codes (:func:`uamopt.physics.safety.pair_codes`) in 3-D conflict at each
+    sample of a trace ``[T, N, ...]``.
 
     ``look_ahead_s > 0``: predicted conflicts, the union over ``tau`` in ``{0, tau_step_s,
-    ..., look_ahead_s}`` of the conflicts of the positions ``pos + vel * tau``."""
-    pos = np.asarray(pos, dtype=float)
-    vel = np.asarray(vel, dtype=float)
-    n = pos.shape[1]
+    ..., look_ahead_s}`` of the conflicts of the positions ``pos + vel * tau``.
+
+    Recomputed from the trace, all samples (and all ``tau``) at once, by a search of its
+    own (:func:`_horizontal_candidates`; the simulator's detector,
+    :func:`uamopt.physics.safety.conflict_pairs`, cuts heights into bands instead): only
+    the rule's formula, :func:`uamopt.physics.safety.separation_requirements`, is shared.
+    """
+    pos = np.nan_to_num(np.asarray(pos, dtype=float))
+    vel = np.nan_to_num(np.asarray(vel, dtype=float))
+    act = np.asarray(active, dtype=bool)
+    ds = np.nan_to_num(np.asarray(d_safe, dtype=float))
+    n_t, n = act.shape
     taus = [0.0] if look_ahead_s <= 0 else list(np.arange(0.0, look_ahead_s + 1e-9, tau_step_s))
-    out = []
-    for k in range(pos.shape[0]):
-        act = np.asarray(active[k], dtype=bool)
-        p, v = np.nan_to_num(pos[k]), np.nan_to_num(vel[k])
-        ds = np.nan_to_num(np.asarray(d_safe[k], dtype=float))
-        codes = []
-        for tau in taus:
-            f, lead = conflict_pairs(p + v * tau, v, ds, c_vert=c_vert_s,
-                                     vertical_min_m=vertical_min_m, active=act)
-            codes.append(pair_codes(f, lead, n))
-        out.append(np.unique(np.concatenate(codes)))
-    return out
+    keys = []
+    for tau in taus:
+        p = pos + vel * tau
+        k, f, lead = _horizontal_candidates(p[..., 0], act, ds)
+        _, dv = separation_requirements(p[k, f], vel[k, f], p[k, lead], vel[k, lead], ds[k, f],
+                                        c_vert_s, vertical_min_m)
+        hit = np.abs(p[k, lead, 1] - p[k, f, 1]) < dv
+        k, f, lead = k[hit], f[hit], lead[hit]
+        keys.append(k * (n * n) + np.minimum(f, lead) * n + np.maximum(f, lead))
+    key = np.unique(np.concatenate(keys))  # sorted by sample, then pair code
+    step, code = np.divmod(key, n * n)
+    return np.split(code, np.searchsorted(step, np.arange(1, n_t)))
+
+
+def _horizontal_candidates(x: FloatA, active: NDArray[np.bool_], d_h: FloatA
+                           ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """(samples, followers, leaders) of every pair of active aircraft with the leader ahead
+    (``x_l > x_f``, or ``x_l == x_f`` and ``l > f``) and ``x_l - x_f < d_h[f]``, at every
+    sample of ``x [T, N]`` at once.
+
+    Each sample's aircraft sorted by ``x`` (stable: among equal ``x`` the higher index is
+    ahead), then the pairs ``o = 1, 2, ...`` places apart in that order, for all samples
+    together, until no pair that far apart is within ``d_h`` (the gap only grows with
+    ``o``): every pair inside a follower's horizontal window is looked at, whatever the
+    heights."""
+    n = x.shape[1]
+    xa = np.where(active, x, np.inf)  # inactive aircraft sort last and are nobody's leader
+    order = np.argsort(xa, axis=1, kind="stable")
+    xs = np.take_along_axis(xa, order, axis=1)
+    reach = np.take_along_axis(np.where(active, d_h, -np.inf), order, axis=1)
+    ks, fs, ls = [], [], []
+    for o in range(1, n):
+        with np.errstate(invalid="ignore"):  # inf - inf behind an inactive follower
+            near = (xs[:, o:] - xs[:, :-o]) < reach[:, :-o]
+        if not near.any():
+            break
+        k, r = np.nonzero(near)
+        ks.append(k)
+        fs.append(order[k, r])
+        ls.append(order[k, r + o])
+    if not ks:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty.copy(), empty.copy()
+    return (np.concatenate(ks).astype(np.int64), np.concatenate(fs).astype(np.int64),
+            np.concatenate(ls).astype(np.int64))
 
 
 def sunil_ipr(codes_now: list[NDArray[np.int64]], codes_pred: list[NDArray[np.int64]],
@@ -262,15 +302,33 @@ def rate_gain(with_planner: float | None, without: float | None) -> float | None
 
 def min_separation_3d(pos, active, switching) -> tuple[float, float]:
     """(smallest Euclidean distance between active aircraft [m], the same over pairs with
-    a switching aircraft [m]) over a trace ``[T, N, 2]``; ``inf`` where there is none."""
-    d_all, d_sw = np.inf, np.inf
-    for k in range(pos.shape[0]):
-        act = np.asarray(active[k], dtype=bool)
-        d_all = min(d_all, nearest_distance(pos[k], act))
-        sw = act & np.asarray(switching[k], dtype=bool)
-        if np.any(sw):
-            d_sw = min(d_sw, nearest_distance(pos[k], act, among=sw))
-    return d_all, d_sw
+    a switching aircraft [m]) over a trace ``[T, N, 2]``; ``inf`` where there is none.
+
+    All samples at once: each sample's active aircraft sorted by ``x``, then the pairs
+    ``o = 1, 2, ...`` places apart, until no pair that far apart is closer in ``x`` than
+    the smallest distance found so far at its sample (nothing further can be nearer)."""
+    pos = np.asarray(pos, dtype=float)
+    act = np.asarray(active, dtype=bool)
+    n_t, n = act.shape
+    order = np.argsort(np.where(act, pos[..., 0], np.inf), axis=1, kind="stable")
+    on = np.take_along_axis(act, order, axis=1)
+    xs = np.where(on, np.take_along_axis(pos[..., 0], order, axis=1), np.inf)
+    hs = np.where(on, np.take_along_axis(pos[..., 1], order, axis=1), 0.0)
+    sw = np.take_along_axis(act & np.asarray(switching, dtype=bool), order, axis=1)
+    best = np.full((n_t, 1), np.inf)
+    best_sw = np.full((n_t, 1), np.inf)
+    for o in range(1, n):
+        with np.errstate(invalid="ignore"):  # inf - inf between two inactive aircraft
+            dx = xs[:, o:] - xs[:, :-o]
+            pair_sw = sw[:, o:] | sw[:, :-o]
+            if not ((dx < best) | (pair_sw & (dx < best_sw))).any():
+                break
+            dh = hs[:, o:] - hs[:, :-o]
+            d = np.sqrt(dx * dx + dh * dh)
+        d = np.where(np.isfinite(d), d, np.inf)
+        best = np.minimum(best, d.min(axis=1, keepdims=True))
+        best_sw = np.minimum(best_sw, np.where(pair_sw, d, np.inf).min(axis=1, keepdims=True))
+    return float(best.min(initial=np.inf)), float(best_sw.min(initial=np.inf))
 
 
 def _mbps_or_none(rate_bps: float | None) -> float | None:
