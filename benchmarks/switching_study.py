@@ -9,6 +9,11 @@ conflict where they must (``allow_start_in_conflict``), airspace 4000 m long so 
 leaves within 30 s; gradient policy; simulator seed = run seed. Policies: no switching,
 ``paper-text``, ``paper-listing``, ``gap-checked``, ``assignment``.
 
+The assignment MILP gets :data:`STUDY_TIME_LIMIT_S` (the schema's largest) instead of the
+interactive default (50 ms): a decision that times out falls back to Alg. 3, and on a
+loaded machine the 50 ms bind, so the table would measure the load, not the model. The
+fallbacks that remain are counted in the table (``fallbacks``).
+
 Per (n, policy) over the seeds: t_dur(IPR=1) (max and median over seeds), total conflict
 time (mean), the smallest 3-D separation (min over seeds; overall and during manoeuvres),
 switches, assignment fallbacks and solve times, and the number of runs whose
@@ -26,6 +31,8 @@ from pathlib import Path
 import numpy as np
 
 POLICIES = ("none", "paper-text", "paper-listing", "gap-checked", "assignment")
+#: HiGHS time limit per assignment decision in the study [s] (does not bind: see above).
+STUDY_TIME_LIMIT_S = 10.0
 
 
 def scenario(n: int, seed: int, policy: str, duration_s: float):
@@ -35,7 +42,8 @@ def scenario(n: int, seed: int, policy: str, duration_s: float):
         "time": {"duration_s": duration_s},
         "airspace": {"x_max_m": 4000.0},
         "layer_switching": {"enabled": policy != "none",
-                            "policy": "paper-text" if policy == "none" else policy},
+                            "policy": "paper-text" if policy == "none" else policy,
+                            "assignment_time_limit_s": STUDY_TIME_LIMIT_S},
         "aircraft": {"allow_start_in_conflict": True,
                      "generator": {"placement": "uniform", "range_m": [0.0, 2000.0],
                                    "n_per_layer": n, "seed": seed}}})

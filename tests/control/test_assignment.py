@@ -24,12 +24,15 @@ def _instance(rng, C=5, link=1.0):
                  if rng.random() < 0.2 * link]
     requires = [(o, c) for o in range(n_opt) for c in range(C)
                 if c != opt_c[o] and rng.random() < 0.1 * link]
+    stay_if = [(o, c, int(rng.choice([-1, j]))) for o in range(n_opt) for c in range(C)
+               for j in [int(rng.integers(C))] if c != opt_c[o] and rng.random() < 0.08 * link]
     return dict(n_cand=C, cand=np.arange(C) + 10, opt_c=opt_c,
                 opt_l=np.array([L for _, L in options]),
                 opt_land=rng.uniform(0, 1000, n_opt), opt_cost=rng.uniform(0, 8, n_opt),
                 stay_cost=rng.uniform(0, 8, C), pairs_cc=pairs_cc,
                 exclusive=np.array(exclusive, dtype=np.int64).reshape(-1, 2),
                 requires=np.array(requires, dtype=np.int64).reshape(-1, 2),
+                stay_if=np.array(stay_if, dtype=np.int64).reshape(-1, 3),
                 land_sep_m=rng.uniform(50, 150, n_opt),
                 switch_cost_s=float(rng.uniform(0, 2)), time_limit_s=5.0)
 
@@ -52,6 +55,9 @@ def _enumerate(kw):
                 ok = False
         for o, c in kw["requires"]:
             if o in on and choice[c] is None:
+                ok = False
+        for o, c, j in kw["stay_if"]:  # c must stay, unless member j (if given) leaves
+            if o in on and choice[c] is not None and (j < 0 or choice[j] is None):
                 ok = False
         if not ok:
             continue
@@ -232,3 +238,52 @@ def test_switching_command_writes_and_rejects(tmp_path):
     with pytest.raises(InputError, match="--policy"):
         run_switching(None, bad, policy="nope")
     assert not bad.exists()
+
+
+def test_assignment_lands_clear_of_a_follower_whose_leader_leaves():
+    """Paper geometry, 5 per layer, seed 8 (docs/simulator.md): at t = 0 the MILP could
+    send leader 1 up and aircraft 6 down into 1's layer. Follower 0 (16.5 m behind 1) is
+    then pulled up from 45 to ~65 m/s towards the next aircraft ahead, so 6's landing
+    slot, free with 0 behind its current leader, closes (without the leader-departure
+    rule: landed 64 m in front of 0, inside its d_safe of 109 m: a 12.9 s conflict). Every
+    landing the policy makes must be clear of its new neighbours, and the follower's
+    flown displacement must be inside the reach the rule predicted for it."""
+    from uamopt.control.layer_switch import LayerSwitcher
+    from uamopt.fleet import SWITCHING, initial_state
+    from uamopt.physics.safety import effective_layers, layer_neighbours
+
+    sc = Scenario.model_validate({
+        "time": {"duration_s": 12.0}, "airspace": {"x_max_m": 4000.0},
+        "layer_switching": {"policy": "assignment", "assignment_time_limit_s": 10.0},
+        "aircraft": {"allow_start_in_conflict": True,
+                     "generator": {"placement": "uniform", "range_m": [0.0, 2000.0],
+                                   "n_per_layer": 5, "seed": 8}}})
+    log = Simulator(sc, planner="none", seed=8).run()
+    assert not log.events_of("assignment_fallback")
+    landed = log.events_of("complete")
+    assert landed
+    for e in landed:
+        k = e["step"]  # the sample logged at the hand-back
+        key = effective_layers(log.layer[k], log.active[k] & (log.sw_state[k] != SWITCHING))
+        front, rear = layer_neighbours(log.pos[k, :, 0], key)
+        i = e["aircraft"]
+        x = log.pos[k, :, 0]
+        if front[i] >= 0:
+            assert x[front[i]] - x[i] >= log.d_safe[k, i], e
+        if rear[i] >= 0:
+            assert x[i] - x[rear[i]] >= log.d_safe[k, rear[i]], e
+    # the reach the rule used for follower 0 if leader 1 leaves covers what 0 flew
+    # once 1 had left (the run's own flight from the same state, 9.2 s: a switch)
+    st = initial_state(sc, 8)
+    st.pos, st.vel = log.pos[0].copy(), log.vel[0].copy()
+    sw = LayerSwitcher(sc)
+    K = 92
+    gone = np.zeros(st.n, dtype=bool)
+    gone[1] = True
+    lo0, hi0, _ = sw.member_reach(st, K)
+    lo, hi, _ = sw.member_reach(st, K, gone)
+    starts = {e["aircraft"] for e in log.events_of("start") if e["step"] == 0}
+    if 1 in starts:
+        moved = log.pos[K, 0, 0] - log.pos[0, 0, 0]
+        assert lo[K, 0] - 1.0 <= moved <= hi[K, 0] + 1.0
+        assert moved > hi0[K, 0] + 50.0  # beyond the reach behind its current leader

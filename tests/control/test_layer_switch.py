@@ -269,18 +269,26 @@ def _reach_by_hand(sc, st, i: int, t: float) -> tuple[float, float, float]:
     return out[1], out[0], v_hi
 
 
-def test_arrival_free_matches_bruteforce() -> None:
-    rng = np.random.default_rng(3)
-    sc = Scenario.model_validate({"layer_switching": {"policy": "gap-checked"},
-                                  "aircraft": {"generator": {"n_per_layer": 40}},
+def _random_layers(rng, policy: str, n_per_layer: int, x_max: float, dv: float):
+    """Two layers of ``n_per_layer`` at random positions in [0, x_max] and speeds within
+    ``dv`` of their layer's, with random last accelerations."""
+    sc = Scenario.model_validate({"layer_switching": {"policy": policy},
+                                  "aircraft": {"generator": {"n_per_layer": n_per_layer}},
                                   "airspace": {"x_max_m": 20000.0}})
     st = initial_state(sc)
-    sw = LayerSwitcher(sc)
     n = st.n
-    st.pos[:, 0] = rng.uniform(0, 8000, n)
+    st.pos[:, 0] = rng.uniform(0, x_max, n)
     speeds = np.asarray(sc.layers.speeds_mps)
-    st.vel[:, 0] = speeds[st.layer] + rng.uniform(-5, 5, n)
+    st.vel[:, 0] = speeds[st.layer] + rng.uniform(-dv, dv, n)
     st.accel_prev[:, 0] = rng.uniform(-2, 2, n)
+    return sc, st, LayerSwitcher(sc)
+
+
+def test_arrival_free_matches_bruteforce() -> None:
+    rng = np.random.default_rng(3)
+    sc, st, sw = _random_layers(rng, "gap-checked", 40, 8000.0, 5.0)
+    n = st.n
+    speeds = np.asarray(sc.layers.speeds_mps)
     # a few aircraft already switching (into the other layer), part-way through
     for i in rng.choice(n, 6, replace=False):
         st.target[i] = 3 - st.layer[i]
@@ -346,3 +354,31 @@ def test_member_reach_covers_the_flown_displacements() -> None:
         total += st.n
     assert inside >= 0.9 * total
     assert const <= 0.5 * total  # constant speed would not do
+
+
+def test_departure_reach_covers_every_subset_leaving() -> None:
+    """The reach with ``gone`` (who may leave) contains the reach computed with any subset
+    of them actually gone (marked switching), and equals today's without ``gone``."""
+    rng = np.random.default_rng(4)
+    sc, st, sw = _random_layers(rng, "assignment", 30, 4000.0, 8.0)
+    n = st.n
+    gone = rng.random(n) < 0.3
+    K = 92
+    lo, hi, top = sw.member_reach(st, K, gone)
+    lo0, hi0, top0 = sw.member_reach(st, K)
+    assert np.all(lo <= lo0 + 1e-9) and np.all(hi >= hi0 - 1e-9) and np.all(top >= top0 - 1e-9)
+    assert np.any(hi[K] > hi0[K] + 1.0)  # some follower gains reach from a departure
+    for _ in range(12):
+        sub = gone & (rng.random(n) < 0.6)
+        s2 = initial_state(sc)
+        s2.pos, s2.vel, s2.accel_prev = st.pos.copy(), st.vel.copy(), st.accel_prev.copy()
+        s2.sw_state[sub] = SWITCHING  # left their layer: nobody's neighbour any more
+        s2.target[sub] = 3 - s2.layer[sub]
+        l2, h2, t2 = sw.member_reach(s2, K)
+        stay = ~sub
+        assert np.all(l2[:, stay] >= lo[:, stay] - 1e-9)
+        assert np.all(h2[:, stay] <= hi[:, stay] + 1e-9)
+        assert np.all(t2[stay] <= top[stay] + 1e-9)
+        for i in np.flatnonzero(stay)[:6]:  # and the hand-stepped reach agrees
+            d_lo, d_hi, v_top = _reach_by_hand(sc, s2, int(i), K * sc.time.dt_s)
+            assert d_lo >= lo[K, i] - 1e-6 and d_hi <= hi[K, i] + 1e-6 and v_top <= top[i] + 1e-9

@@ -27,6 +27,12 @@ the horizon ``H`` sampled every ``sample_s``:
   ``min(that of staying, vertical_min_m)``: a manoeuvre is never predicted to bring the
   switcher closer to anyone than it is now, or than staying would, unless they stay at
   least the protection zone's half-height apart (docs/assumptions.md A24);
+* **leader departure**: a landing slot that is free with the target layer's members
+  flying behind (and ahead of) their current neighbours but not if a neighbour that is
+  itself a candidate leaves (a follower whose leader switches away is pulled up to the
+  next aircraft ahead, :meth:`~uamopt.control.layer_switch.LayerSwitcher.departure_blockers`)
+  is taken only if that neighbour stays: ``s_o <= z_c`` (``s_o - z_c + z_j <= 1`` when
+  the member ``j`` is a candidate too, which would not block once gone);
 * every option's ghost is also predicted against every other option's ghost and every
   running switch: an option predicted in 3-D conflict with a running switch is not
   offered, two options whose ghosts are predicted in conflict with each other exclude each
@@ -39,7 +45,8 @@ Objective: predicted conflict time plus ``switch_cost_s`` per manoeuvre,
 
     min  sum_i c_i z_i + sum_o (c_o + switch_cost_s) s_o + sum_{p in C x C} tau_p y_p
     s.t. z_i + sum_{o of i} s_o = 1,   y_p >= z_i + z_j - 1,   s_a + s_b <= 1 (exclusive),
-         s_o + z_c <= 1 (blocker c must leave),   binaries
+         s_o + z_c <= 1 (blocker c must leave),   s_o <= z_c (neighbour c must stay),
+         binaries
 
 (``y_p`` = both candidates of pair ``p`` stay). A pair is counted once when at most one of
 its aircraft switches; with both switching each ghost's cost counts it (an overestimate
@@ -153,7 +160,8 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
                      opt_cost: FloatA, stay_cost: FloatA, pairs_cc: list[tuple[int, int, float]],
                      exclusive: IntA, land_sep_m: FloatA, switch_cost_s: float,
                      time_limit_s: float, requires: IntA | None = None,
-                     cand: IntA | None = None, decompose: bool = True) -> Decision:
+                     cand: IntA | None = None, decompose: bool = True,
+                     stay_if: IntA | None = None) -> Decision:
     """Build and solve the MILP (module docstring).
 
     Parameters
@@ -169,6 +177,11 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
         layer closer than the larger of theirs exclude each other.
     requires : ``[R, 2]`` (option, candidate): the option's landing slot is free only if
         that candidate leaves its layer, ``s_o + z_c <= 1``.
+    stay_if : ``[S, 3]`` (option, candidate ``c``, candidate ``j`` or -1): the option's
+        landing slot is free only if ``c`` stays in its layer (the leader-departure rule:
+        ``c`` is a neighbour of member ``j`` of the target layer), ``s_o <= z_c``; with
+        ``j >= 0`` (the member is a candidate too) only while ``j`` stays,
+        ``s_o - z_c + z_j <= 1``.
     cand : aircraft index per candidate (reported back in the Decision).
     decompose : decide candidates linked to nobody without the solver (default); False:
         one MILP over everything (the benchmark's reference).
@@ -233,6 +246,17 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
         lb.append(np.full(rr.size, -np.inf))
         ub.append(np.ones(rr.size))
         r += rr.size
+    sq = np.zeros((0, 3), dtype=np.int64) if stay_if is None else \
+        np.asarray(stay_if, dtype=np.int64).reshape(-1, 3)
+    if sq.size:  # s_o - z_c (+ z_j) <= 0 (1): the member's neighbour c must stay
+        rs = r + np.arange(sq.shape[0])
+        withj = sq[:, 2] >= 0
+        rows += [rs, rs, rs[withj]]
+        cols += [C + sq[:, 0], sq[:, 1], sq[withj, 2]]
+        vals += [np.ones(rs.size), -np.ones(rs.size), np.ones(int(withj.sum()))]
+        lb.append(np.full(rs.size, -np.inf))
+        ub.append(withj.astype(float))
+        r += rs.size
     A = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(r, nv))
     lo_r, up_r = np.concatenate(lb), np.concatenate(ub)
@@ -240,9 +264,10 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
     # A candidate alone takes its cheapest choice (exact, no solver call); the rest go to
     # HiGHS as one smaller MILP. Same optimum as one MILP over everything.
     var_c = np.concatenate([np.arange(C), opt_c, ci])
-    graph = sparse.coo_array((np.ones(ci.size + ex.shape[0] + rq.shape[0]), (
-        np.concatenate([ci, opt_c[ex[:, 0]], opt_c[rq[:, 0]]]),
-        np.concatenate([cj, opt_c[ex[:, 1]], rq[:, 1]]))), shape=(C, C))
+    sj = sq[sq[:, 2] >= 0]
+    link_a = np.concatenate([ci, opt_c[ex[:, 0]], opt_c[rq[:, 0]], opt_c[sq[:, 0]], sj[:, 1]])
+    link_b = np.concatenate([cj, opt_c[ex[:, 1]], rq[:, 1], sq[:, 1], sj[:, 2]])
+    graph = sparse.coo_array((np.ones(link_a.size), (link_a, link_b)), shape=(C, C))
     n_comp, comp = connected_components(graph, directed=False)
     alone = np.bincount(comp, minlength=n_comp)[comp] == 1  # per candidate
     alone &= bool(decompose)

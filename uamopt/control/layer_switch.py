@@ -181,7 +181,8 @@ class LayerSwitcher:
         free[req] = False
         return free
 
-    def arrival_blockers(self, st: SimState, idx: IntA, tgt: IntA) -> tuple[IntA, IntA]:
+    def arrival_blockers(self, st: SimState, idx: IntA, tgt: IntA,
+                         gone: BoolA | None = None) -> tuple[IntA, IntA]:
         """Arrival-gap rule (``gap-checked``, ``assignment``): what blocks the landing slot
         of aircraft ``idx`` in layers ``tgt``? Returns ``(request, blocker)`` pairs:
         positions into ``idx`` and the blocking aircraft (-1: an aircraft already
@@ -211,7 +212,11 @@ class LayerSwitcher:
         down 1.6 m in front of it). Member j occupies ``[x_j + D_lo(T), x_j + D_hi(T)]``
         and blocks the slot if any point of that interval is closer than ``d_safe(v_L)``
         ahead of the landing point or ``d_safe(v_hi)`` behind it (for a single point this
-        is the nearest-neighbour rule above)."""
+        is the nearest-neighbour rule above).
+
+        ``gone``: aircraft that may leave their layer at this instant (the candidates of an
+        assignment decision); the members' reach then covers any of them leaving
+        (:meth:`member_reach`), see :meth:`departure_blockers`."""
         out_r: list[IntA] = [np.zeros(0, dtype=np.int64)]
         out_j: list[IntA] = [np.zeros(0, dtype=np.int64)]
         valid = np.flatnonzero(tgt >= 0)
@@ -228,7 +233,7 @@ class LayerSwitcher:
         vl_k = self.speeds[st.target[ks]]
         e_k = st.pos[ks, 0] + st.vel[ks, 0] * R + 0.5 * st.sw_ax[ks] * R * R
         kT = np.rint(T / self.dt).astype(np.int64)
-        D_lo, D_hi, v_top = self.member_reach(st, int(kT.max()))
+        D_lo, D_hi, v_top = self.member_reach(st, int(kT.max()), gone)
         il = np.flatnonzero(inl)
         m_lay = np.concatenate([st.layer[il], st.target[ks]])
         m_x0 = np.concatenate([st.pos[il, 0], e_k - vl_k * R])
@@ -265,7 +270,60 @@ class LayerSwitcher:
             out_j.append(src[j[hit]])
         return np.concatenate(out_r), np.concatenate(out_j)
 
-    def speed_envelope(self, st: SimState) -> tuple[FloatA, FloatA]:
+    def departure_blockers(self, st: SimState, idx: IntA, tgt: IntA,
+                           gone: BoolA) -> tuple[IntA, IntA, IntA]:
+        """Leader-departure rule (``assignment``, docs/assumptions.md A24): landing slots
+        free by :meth:`arrival_blockers` that a member of the target layer may take if
+        one of its same-layer neighbours in ``gone`` leaves in the same decision.
+
+        A follower whose leader switches away is pulled up towards the next aircraft
+        ahead (or its layer's speed), faster than its reach with that leader allowed
+        (measured: 45 -> 65 m/s within 6 s, and a lander touched down 64 m in front of it,
+        inside its d_safe; paper geometry, N = 5, seed 8). Returns ``(request, member,
+        must_stay)`` triplets: the slot of request ``request`` (a position into ``idx``) is
+        free only if ``must_stay`` (a neighbour of ``member`` in ``gone``, just ahead or
+        just behind it) stays in its layer. Requiring every such neighbour to stay is
+        sufficient: then the member's neighbours, hence its reach, are those the slot was
+        judged free with. The widened reach covers every subset of ``gone`` leaving, so a
+        pair not returned is free whoever leaves."""
+        e = np.zeros(0, dtype=np.int64)
+        if not np.any(gone):
+            return e, e.copy(), e.copy()
+        r0, j0 = self.arrival_blockers(st, idx, tgt)
+        r1, j1 = self.arrival_blockers(st, idx, tgt, gone)
+        m = st.n + 1  # pair codes; blocker -1 (a running switch) is never widened
+        keep = (j1 >= 0) & ~np.isin(r1 * m + j1 + 1, r0 * m + j0 + 1)
+        r1, j1 = r1[keep], j1[keep]
+        key = effective_layers(st.layer, st.in_layer)
+        front, rear = layer_neighbours(st.pos[:, 0], key)
+        out_r, out_j, out_c = [e], [e], [e]
+        for nb in (front[j1], rear[j1]):
+            hit = (nb >= 0) & gone[np.maximum(nb, 0)]
+            out_r.append(r1[hit])
+            out_j.append(j1[hit])
+            out_c.append(nb[hit])
+        return np.concatenate(out_r), np.concatenate(out_j), np.concatenate(out_c)
+
+    def _possible_neighbours(self, st: SimState, gone: BoolA | None
+                             ) -> tuple[list[tuple[IntA, BoolA]], list[tuple[IntA, BoolA]]]:
+        """Same-layer neighbours each aircraft may have once any of ``gone`` has left,
+        ahead and behind, per level: the current one, then, where it is in ``gone``, the
+        next one along (-1: nobody), each with the mask of the aircraft it is one for.
+        Without ``gone``: the current neighbours only."""
+        key = effective_layers(st.layer, st.in_layer)
+        out = []
+        for nb in layer_neighbours(st.pos[:, 0], key):
+            levels = [(nb, np.ones(st.n, dtype=bool))]
+            while gone is not None:
+                cur, ok = levels[-1]
+                on = ok & (cur >= 0) & gone[np.maximum(cur, 0)]
+                if not np.any(on):
+                    break
+                levels.append((np.where(on, nb[np.maximum(cur, 0)], -1), on))
+            out.append(levels)
+        return out[0], out[1]
+
+    def speed_envelope(self, st: SimState, gone: BoolA | None = None) -> tuple[FloatA, FloatA]:
         """Speeds ``(v_lo, v_hi)`` [m/s] each aircraft flying in a layer may take over the
         next seconds under the CPF (used for the layer's members by :meth:`arrival_free`).
 
@@ -275,29 +333,44 @@ class LayerSwitcher:
         ``v_n + (w_attr / w_stab) (gap - d_safe)`` (the stable field's pole, 2 w_stab, is
         fast against the attraction's, so the speed settles there within ~1 s while the
         gap changes slowly), capped at ``v_max``; with ``w_stab = 0``, ``v_max``. The
-        leader is the current one: if it switches away too, the follower may speed up
-        beyond this (docs/simulator.md, "Switching policies"). Not a bound on every
+        leader is the current one unless ``gone`` says who may leave (below): a follower
+        whose leader switches away speeds up beyond this. Not a bound on every
         policy (a goal or the QP's own weights can do more); a model of the paper's CPF
-        that the measured 8-9 s deviations stay inside."""
+        that the measured 8-9 s deviations stay inside.
+
+        ``gone``: aircraft that may leave their layer now. Each aircraft's envelope then
+        also covers every neighbour it may get (the next aircraft ahead / behind that is
+        not in ``gone``, and every one of ``gone`` in between, which may stay): their
+        speeds, and the balance speed at each possible leader's gap (no leader: the
+        layer's speed). The union over every subset of ``gone`` leaving.
+        """
         sc = self.sc
         v = st.vel[:, 0]
-        key = effective_layers(st.layer, st.in_layer)
-        front, rear = layer_neighbours(st.pos[:, 0], key)
-        v_f = np.where(front >= 0, v[np.maximum(front, 0)], v)
-        v_r = np.where(rear >= 0, v[np.maximum(rear, 0)], v)
+        fronts, rears = self._possible_neighbours(st, gone)
         v_max = float(sc.dynamics.v_max_mps)
-        if sc.cpf.w_stab > 0:
-            gap = np.where(front >= 0, st.pos[np.maximum(front, 0), 0] - st.pos[:, 0], 0.0)
-            e = np.maximum(gap - d_safe_of(v, sc), 0.0)
-            v_n = self.speeds[np.clip(st.layer, 0, self.speeds.size - 1)]
-            v_eq = np.minimum(v_n + sc.cpf.w_attr / sc.cpf.w_stab * e, v_max)
-        else:
-            v_eq = np.full(st.n, v_max)
-        v_lo = np.maximum(np.minimum(np.minimum(v, v_f), v_r), 0.0)  # flies ahead
-        v_hi = np.maximum(np.maximum(np.maximum(v, v_f), v_r), v_eq)
-        return v_lo, v_hi
+        v_n = self.speeds[np.clip(st.layer, 0, self.speeds.size - 1)]
+        ds = d_safe_of(v, sc)
 
-    def member_reach(self, st: SimState, n_steps: int) -> tuple[FloatA, FloatA, FloatA]:
+        def balance(f: IntA) -> FloatA:
+            """Quasi-steady speed behind leader ``f`` (-1: none)."""
+            if sc.cpf.w_stab <= 0:
+                return np.full(st.n, v_max)
+            gap = np.where(f >= 0, st.pos[np.maximum(f, 0), 0] - st.pos[:, 0], 0.0)
+            e = np.maximum(gap - ds, 0.0)
+            return np.minimum(v_n + sc.cpf.w_attr / sc.cpf.w_stab * e, v_max)
+
+        v_lo, v_hi = v.copy(), v.copy()
+        for f, ok in fronts:
+            v_hi = np.where(ok, np.maximum(v_hi, balance(f)), v_hi)
+            vf = np.where(ok & (f >= 0), v[np.maximum(f, 0)], v)
+            v_lo, v_hi = np.minimum(v_lo, vf), np.maximum(v_hi, vf)
+        for r, ok in rears:
+            vr = np.where(ok & (r >= 0), v[np.maximum(r, 0)], v)
+            v_lo, v_hi = np.minimum(v_lo, vr), np.maximum(v_hi, vr)
+        return np.maximum(v_lo, 0.0), v_hi
+
+    def member_reach(self, st: SimState, n_steps: int,
+                     gone: BoolA | None = None) -> tuple[FloatA, FloatA, FloatA]:
         """How far each aircraft flying in a layer can get under the CPF: displacement
         bounds ``D_lo, D_hi`` ``[n_steps + 1, N]`` [m] after ``k`` steps, and its fastest
         speed ``[N]`` [m/s].
@@ -308,20 +381,25 @@ class LayerSwitcher:
         filter is lifted while the repulsive field acts, so an aircraft in conflict now,
         or ``cpf.jerk_max_mps3 = None``, may use ``+-a_max`` at once. Both bounds are
         monotone in k, so capping the speed at the envelope is exact; displacements by
-        the zero-order hold (mean of the step's end speeds times dt)."""
+        the zero-order hold (mean of the step's end speeds times dt). ``gone``: as in
+        :meth:`speed_envelope`; the filter is lifted if the aircraft is repelled by any
+        neighbour it may have."""
         sc, dt = self.sc, self.dt
         v = st.vel[:, 0]
-        v_lo, v_hi = self.speed_envelope(st)
+        v_lo, v_hi = self.speed_envelope(st, gone)
         a_max = float(self.a_max)
         a0 = np.clip(st.accel_prev[:, 0], -a_max, a_max)
         jerk = sc.cpf.jerk_max_mps3
         ramp = np.arange(1, n_steps + 1)[:, None] * (np.inf if jerk is None else jerk * dt)
         ds = d_safe_of(v, sc)
-        key = effective_layers(st.layer, st.in_layer)
-        front, rear = layer_neighbours(st.pos[:, 0], key)
-        gap_f = np.where(front >= 0, st.pos[np.maximum(front, 0), 0] - st.pos[:, 0], np.inf)
-        gap_r = np.where(rear >= 0, st.pos[:, 0] - st.pos[np.maximum(rear, 0), 0], np.inf)
-        repelled = (gap_f < ds) | (gap_r < d_safe_of(v[np.maximum(rear, 0)], sc))
+        x = st.pos[:, 0]
+        fronts, rears = self._possible_neighbours(st, gone)
+        repelled = np.zeros(st.n, dtype=bool)
+        for f, ok in fronts:
+            repelled |= ok & (f >= 0) & (x[np.maximum(f, 0)] - x < ds)
+        for r, ok in rears:
+            r0 = np.maximum(r, 0)
+            repelled |= ok & (r >= 0) & (x - x[r0] < d_safe_of(v[r0], sc))
         ramp = np.where(repelled[None, :], np.inf, ramp)
         a_up = np.minimum(a0[None, :] + ramp, a_max)
         a_dn = np.maximum(a0[None, :] - ramp, -a_max)
@@ -355,10 +433,16 @@ class LayerSwitcher:
         req, blk = self.arrival_blockers(st, cand[oc], ol)
         hard = np.zeros(oc.size, dtype=bool)
         hard[req[(blk < 0) | (where[np.maximum(blk, 0)] < 0)]] = True
+        # leader departure: slots free only while a candidate neighbour of a member stays
+        gone = np.zeros(n, dtype=bool)
+        gone[cand] = True
+        dep_r, dep_j, dep_c = self.departure_blockers(st, cand[oc], ol, gone)
         oc, ol = oc[~hard], ol[~hard]
         renum = np.cumsum(~hard) - 1
         soft = ~hard[req]
         need_o, need_j = renum[req[soft]], blk[soft]  # option, aircraft that must leave
+        live = ~hard[dep_r]
+        stay_o, stay_c, stay_j = renum[dep_r[live]], dep_c[live], dep_j[live]
         ai = cand[oc]
         n_o = oc.size
         plan = layer_switch_plan(self._profile(st.vel[ai, 0], st.pos[ai, 1], ol), self.dt)
@@ -423,12 +507,15 @@ class LayerSwitcher:
         exclusive = np.stack([new_index[ex_a[both_kept]], new_index[ex_b[both_kept]]], axis=1)
         kept = keep[need_o]
         requires = np.stack([new_index[need_o[kept]], where[need_j[kept]]], axis=1)
+        kept = keep[stay_o]
+        stay_if = np.stack([new_index[stay_o[kept]], where[stay_c[kept]], where[stay_j[kept]]],
+                           axis=1)
         T, x_land = self.landing(st, ai, ol)
         t_pred = time.perf_counter() - t0
         dec = solve_assignment(
             n_cand=C, cand=cand, opt_c=oc, opt_l=ol, opt_land=x_land,
             opt_cost=opt_cost[keep], stay_cost=stay_cost, pairs_cc=pairs_cc,
-            exclusive=exclusive, requires=requires, land_sep_m=d_safe_of(self.speeds[ol], sc),
+            exclusive=exclusive, requires=requires, stay_if=stay_if, land_sep_m=d_safe_of(self.speeds[ol], sc),
             switch_cost_s=cfg.assignment_switch_cost_s,
             time_limit_s=cfg.assignment_time_limit_s)
         dec.extras["predict_s"] = t_pred
