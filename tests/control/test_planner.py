@@ -40,3 +40,34 @@ def test_greedy_matching_is_the_sequential_greedy(kind):
             b = k % n
             s = -0.01 * k + rng.normal(scale=0.02, size=m)
         assert np.array_equal(greedy_matching(a, b, s, n), _sequential(a, b, s))
+
+
+def test_rates_in_the_assignment_step_are_its_scores():
+    """In the step of an assignment the logged rates are its scores of the pairs it took
+    (not evaluated twice): equal, bit for bit, to the channel's rate of those pairs; and
+    after the pairs move they are the rates at the new positions."""
+    from uamopt.control.planner import Planner
+    from uamopt.fleet import initial_state
+    from uamopt.physics import channel as ch
+    from uamopt.scenario import Scenario
+
+    sc = Scenario.model_validate({
+        "airspace": {"x_max_m": 200_000.0},
+        "aircraft": {"generator": {"n_per_layer": 300, "spacing_m": 150.0, "jitter_m": 15.0}},
+    })
+    st = initial_state(sc, 0)
+    pl = Planner(sc, "none")
+    pc, pk = pl.assign(st)
+    assert pk.size > 250
+
+    def direct() -> np.ndarray:
+        out = np.full(st.n, np.nan)
+        out[pk] = ch.data_rate(pl.bs, st.pos[pc], st.pos[pk], pl.params, pl.scheme, pl.res,
+                               pl.interferer)
+        return out
+
+    assert np.array_equal(pl.rates(st), direct(), equal_nan=True)
+    st.pos[pk[::7], 0] += 3.0  # the same step, some served aircraft moved
+    assert np.array_equal(pl.rates(st), direct(), equal_nan=True)
+    st.pos[pc[::5], 0] -= 2.0  # some carriers moved
+    assert np.array_equal(pl.rates(st), direct(), equal_nan=True)

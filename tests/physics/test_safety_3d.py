@@ -6,9 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from conftest import random_traffic
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
+from uamopt import scenario
+from uamopt.params import d_safe_of
 from uamopt.physics.safety import conflict_pairs, nearest_distance, pair_flags
 
 
@@ -78,6 +81,33 @@ def test_property_brute_force(n, seed, c_vert, vmin):
     f, lead = conflict_pairs(pos, vel, dh, c_vert=c_vert, vertical_min_m=vmin)
     assert set(zip(f.tolist(), lead.tolist())) == brute(
         pos.tolist(), vel.tolist(), dh.tolist(), c_vert, vmin, [True] * n)
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("between", [0, 1, 12])
+def test_layer_traffic_matches_brute_force(seed, between):
+    """The simulator's traffic: two layers, gaps below d_safe, the follower's d_safe from
+    its speed; ``between`` aircraft moved into the gap between the layers (a lone one
+    fills a band the layers' queries skip while it is empty), some inactive, and aircraft
+    sharing an x (ties)."""
+    rng = np.random.default_rng(seed)
+    scn = scenario.default()
+    t = random_traffic(rng, scn, 400, gap_m=(20.0, 140.0))
+    pos, vel = t.pos.copy(), t.vel.copy()
+    mid = rng.choice(pos.shape[0], between, replace=False)
+    pos[mid, 1] = rng.uniform(110.0, 190.0, between)
+    vel[mid, 1] = rng.uniform(-10.0, 10.0, between)
+    tie = rng.choice(pos.shape[0], 20, replace=False)
+    pos[tie[10:], 0] = pos[tie[:10], 0]
+    active = rng.random(pos.shape[0]) > 0.05
+    dh = d_safe_of(vel[:, 0], scn)
+    kw = dict(c_vert=scn.safety.c_vert_s, vertical_min_m=scn.safety.vertical_min_m)
+    f, lead = conflict_pairs(pos, vel, dh, active=active, **kw)
+    want = brute(pos.tolist(), vel.tolist(), dh.tolist(), kw["c_vert"], kw["vertical_min_m"],
+                 active.tolist())
+    assert len(want) > 20, "the traffic must be in conflict for the test to mean anything"
+    assert set(zip(f.tolist(), lead.tolist())) == want and f.size == len(want)
+    assert np.all(np.diff(f * pos.shape[0] + lead) > 0)  # sorted by (f, l)
 
 
 def test_same_layer_is_the_horizontal_rule():

@@ -213,14 +213,25 @@ class Planner:
         #: ``(carrier, served, model)`` (carrier :data:`STATIONARY` for the building's RIS)
         self.solved: list[tuple[int, int, Any]] = []
         self._seeded = self.backend is not None and "seed" in self.backend.defaults
+        # the last assignment: (step, served [sorted], carrier and served positions, scores)
+        self._scored: tuple[int, IntA, FloatA, FloatA, FloatA] | None = None
         # per-aircraft last successful goals are kept in state.goal
 
     # ------------------------------------------------------------------ rates
     def rates(self, st: SimState) -> FloatA:
-        """Data rate [bit/s] of every served high-layer aircraft (NaN elsewhere), batched."""
+        """Data rate [bit/s] of every served high-layer aircraft (NaN elsewhere), batched.
+
+        In the step of an assignment, with the pairs and their positions as the
+        assignment left them, these are its scores of the pairs it took (the same
+        function of the same geometry, element by element): they are not evaluated twice.
+        """
         out = np.full(st.n, np.nan)
         k = np.flatnonzero((st.server != -1) & st.active)
         if k.size == 0:
+            return out
+        scored = self._scored_rates(st, k)
+        if scored is not None:
+            out[k] = scored
             return out
         if self.stationary:
             ris = np.broadcast_to(np.asarray(self.sc.ris.stationary_position_m, float), (k.size, 2))
@@ -234,6 +245,7 @@ class Planner:
     def assign(self, st: SimState) -> tuple[IntA, IntA]:
         """(carriers, served) index arrays of the pairs; also writes ``st.server``."""
         st.server[:] = -1
+        self._scored = None
         inl = st.in_layer
         served = np.flatnonzero(inl & (st.layer == self.high))
         if self.stationary:
@@ -257,7 +269,21 @@ class Planner:
         pick = greedy_matching(ii, kk, score, st.n)  # greedy best capacity (pairs ~ 4 K)
         pc, pk = ii[pick].astype(np.int64), kk[pick].astype(np.int64)
         st.server[pk] = pc
+        by_k = np.argsort(pk)
+        self._scored = (st.step, pk[by_k], st.pos[pc[by_k]], st.pos[pk[by_k]], score[pick][by_k])
         return pc, pk
+
+    def _scored_rates(self, st: SimState, k: IntA) -> FloatA | None:
+        """The last assignment's scores of the served ``k`` (sorted), if it was made in
+        this step and its pairs and their positions are still those of ``st``; else None."""
+        if self._scored is None:
+            return None
+        step, served, pos_c, pos_k, rate = self._scored
+        if (step != st.step or not np.array_equal(served, k)
+                or not np.array_equal(st.pos[st.server[k]], pos_c)
+                or not np.array_equal(st.pos[k], pos_k)):
+            return None
+        return rate
 
     # ------------------------------------------------------------------ plan
     def plan(self, st: SimState, t_s: float) -> tuple[dict[str, Any], list[dict[str, Any]]]:

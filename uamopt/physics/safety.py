@@ -368,8 +368,9 @@ def conflict_pairs(
     Neighbour search without all-pairs: heights are cut into bands as tall as the largest
     possible vertical requirement ``W``, so a conflicting pair lies in the same or an
     adjacent band; one sort on ``(band, x)`` and ``searchsorted`` windows
-    ``[x_f, x_f + d_h[f])`` in the three bands give the candidates. Cost
-    ``O(N log N + candidates)``.
+    ``[x_f, x_f + d_h[f])`` in the three bands give the candidates (a band that holds
+    nobody is not searched; a window in the follower's own band that holds only itself
+    yields nothing). Cost ``O(N log N + candidates)``.
 
     Parameters
     ----------
@@ -396,40 +397,53 @@ def conflict_pairs(
     cand_all = np.flatnonzero(act)
     if idx.size == 0 or cand_all.size < 2:
         return empty, empty.copy()
-    speed = np.linalg.norm(v[cand_all], axis=1)
-    W = max(vmin, c_vert * float(speed.max())) * (1.0 + 1e-9) + 1e-9  # band height >= any d_V
+    va = v if cand_all.size == n else v[cand_all]
+    speed_max = float(np.sqrt(np.max(va[:, 0] * va[:, 0] + va[:, 1] * va[:, 1])))
+    W = max(vmin, c_vert * speed_max) * (1.0 + 1e-9) + 1e-9  # band height >= any d_V
     x, h = p[:, 0], p[:, 1]
     band = np.floor(h / W).astype(np.int64)
-    xa = x[cand_all]
+    xa = x if cand_all.size == n else x[cand_all]
+    ba = band if cand_all.size == n else band[cand_all]
     x0 = float(xa.min())
     span = float(xa.max()) - x0
     off = span + 2.0 * float(dh[idx].max()) + 1.0  # composite key: band * off + (x - x0)
-    b0 = int(band[cand_all].min()) - 2
-    key = (band[cand_all] - b0) * off + (xa - x0)
+    b0 = int(ba.min()) - 2
+    bk = ba - b0
+    key = bk * off + (xa - x0)
     order = np.argsort(key, kind="stable")
-    ks, js = key[order], cand_all[order]
-    tol = 1e-9 * (off * (int(band[cand_all].max()) - b0 + 2))  # composite round-off
-    fs, ls = [], []
-    for o in (-1, 0, 1):
-        q = (band[idx] + o - b0) * off + (x[idx] - x0)
-        lo = np.searchsorted(ks, q - tol, side="left")
-        hi = np.searchsorted(ks, q + dh[idx] + tol, side="right")
-        cnt = hi - lo
-        tot = int(cnt.sum())
-        if tot == 0:
-            continue
-        r = np.repeat(np.arange(idx.size), cnt)
-        pos_in = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
-        fi, lj = idx[r], js[pos_in]
-        dx = x[lj] - x[fi]
-        ahead = (dx > 0.0) | ((dx == 0.0) & (lj > fi))
-        keep = ahead & (dx < dh[fi])
-        fs.append(fi[keep])
-        ls.append(lj[keep])
-    if not fs:
+    ks, js, bk = key[order], cand_all[order], bk[order]
+    tol = 1e-9 * (off * (int(bk[-1]) + 2))  # composite round-off (bk[-1]: the top band)
+    # The followers' queries in the sorted order: each band's are non-decreasing, which
+    # searchsorted walks with its previous answer as the lower bound. A query into an
+    # empty band (level flight leaves the bands between the layers empty) is not made;
+    # the query of the follower's own band is its key (the window starts at itself),
+    # those of the bands below and above are shifted by one band (the tolerance covers
+    # the round-off of the shift).
+    fol = np.flatnonzero(dh[js] > 0.0)
+    occupied = np.bincount(bk, minlength=int(bk[-1]) + 2) > 0
+    who, q = [fol], [ks[fol]]
+    for o in (-1, 1):
+        use = fol[occupied[bk[fol] + o]]
+        who.append(use)
+        q.append(ks[use] + o * off)
+    fq = js[np.concatenate(who)]
+    q = np.concatenate(q)
+    lo = np.searchsorted(ks, q - tol, side="left")
+    hi = np.searchsorted(ks, q + dh[fq] + tol, side="right")
+    cnt = hi - lo
+    cnt[:fol.size] -= 1  # the own band's window holds the follower itself: drop windows
+    some = np.flatnonzero(cnt > 0)  # with nobody else (their lo..hi still hold it)
+    if some.size == 0:
         return empty, empty.copy()
-    f = np.concatenate(fs)
-    lead = np.concatenate(ls)
+    fq, lo, cnt = fq[some], lo[some], hi[some] - lo[some]
+    tot = int(cnt.sum())
+    start = np.cumsum(cnt) - cnt  # the window of query r fills [start_r, start_r + cnt_r)
+    fi = np.repeat(fq, cnt)
+    lj = js[np.arange(tot) + np.repeat(lo - start, cnt)]
+    dx = x[lj] - x[fi]
+    ahead = (dx > 0.0) | ((dx == 0.0) & (lj > fi))
+    keep = ahead & (dx < dh[fi])
+    f, lead = fi[keep], lj[keep]
     _, dv = separation_requirements(p[f], v[f], p[lead], v[lead], dh[f], c_vert, vmin)
     keep = np.abs(h[lead] - h[f]) < dv
     f, lead = f[keep], lead[keep]
