@@ -1,11 +1,13 @@
-"""The planner's RIS assignment: the vectorised greedy is the sequential greedy."""
+"""The planner's RIS assignment: the vectorised greedy is the sequential greedy, with
+scores known only within bounds it takes the same pairs in the same order, and the
+assignment step's rates are its scores."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from uamopt.control.planner import greedy_matching
+from uamopt.control.planner import greedy_matching, greedy_matching_bounded, open_orders
 
 
 def _sequential(a, b, score):
@@ -20,12 +22,15 @@ def _sequential(a, b, score):
     return np.array(out, dtype=np.int64)
 
 
-@pytest.mark.parametrize("kind", ["normal", "ties", "chain", "line"])
-def test_greedy_matching_is_the_sequential_greedy(kind):
-    rng = np.random.default_rng(["normal", "ties", "chain", "line"].index(kind))
-    for _ in range(150):
-        n = int(rng.integers(2, 300))
-        m = int(rng.integers(0, 1500))
+KINDS = ["normal", "ties", "chain", "line"]
+
+
+def _instances(kind, count, n_max, m_max):
+    """Random candidate pairs ``(n, a, b, score)`` of one kind."""
+    rng = np.random.default_rng(KINDS.index(kind) + 100 * n_max)
+    for _ in range(count):
+        n = int(rng.integers(2, n_max))
+        m = int(rng.integers(0, m_max))
         a, b = rng.integers(0, n, m), rng.integers(0, n, m)
         if kind == "normal":
             s = rng.normal(size=m)
@@ -39,6 +44,12 @@ def test_greedy_matching_is_the_sequential_greedy(kind):
             a = np.clip(k + np.tile([-2, -1, 0, 1], m // 4 + 1)[:m], 0, n - 1)
             b = k % n
             s = -0.01 * k + rng.normal(scale=0.02, size=m)
+        yield n, a, b, s, rng
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_greedy_matching_is_the_sequential_greedy(kind):
+    for n, a, b, s, _ in _instances(kind, 150, 300, 1500):
         assert np.array_equal(greedy_matching(a, b, s, n), _sequential(a, b, s))
 
 
@@ -71,3 +82,93 @@ def test_rates_in_the_assignment_step_are_its_scores():
     assert np.array_equal(pl.rates(st), direct(), equal_nan=True)
     st.pos[pc[::5], 0] -= 2.0  # some carriers moved
     assert np.array_equal(pl.rates(st), direct(), equal_nan=True)
+
+
+def _open_brute(a, b, lo, hi):
+    lo = np.where(np.isfinite(lo) & np.isfinite(hi), lo, -np.inf)
+    hi = np.where(np.isfinite(lo) & np.isfinite(hi), hi, np.inf)
+    out = np.zeros(a.size, dtype=bool)
+    for i in range(a.size):
+        for j in range(a.size):
+            if i != j and (a[i] == a[j] or b[i] == b[j]) and lo[i] <= hi[j] and lo[j] <= hi[i]:
+                out[i] = True
+    return out | ~np.isfinite(lo) | ~np.isfinite(hi)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_open_orders_is_the_pairwise_rule(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        n, m = int(rng.integers(2, 30)), int(rng.integers(0, 120))
+        a, b = rng.integers(0, n, m), rng.integers(0, n, m)
+        s = rng.integers(0, 40, m).astype(float)  # ties and touching intervals
+        w = rng.choice([0.0, 0.3, 1.0, 2.5], m)
+        lo, hi = s - w, s + w
+        hi[rng.random(m) < 0.05] = np.inf
+        lo[rng.random(m) < 0.03] = np.nan
+        want = _open_brute(a, b, lo, hi)
+        assert np.array_equal(open_orders(a, b, lo, hi), want)
+        # a table too large: the ends with many pairs are all open (more, never fewer)
+        small = open_orders(a, b, lo, hi, max_cells=8)
+        assert np.all(small >= want)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_greedy_with_bounds_is_the_greedy(kind):
+    """Scores known within random intervals (tight, wide, exact, unbounded): the same
+    pairs in the same order as the greedy on the exact scores, with their scores, and
+    only the open pairs and the pairs taken are evaluated."""
+    for n, a, b, s, rng in _instances(kind, 120, 200, 800):
+        m = a.size
+        w = rng.choice([0.0, 1e-3, 0.05, 1.0], m) * rng.random(m)
+        lo, hi = s - w * rng.random(m), s + w * rng.random(m)
+        hi[rng.random(m) < 0.02] = np.inf
+        asked = []
+
+        def score_of(j, asked=asked, s=s):
+            asked.append(np.asarray(j))
+            return s[j]
+
+        pick, got = greedy_matching_bounded(a, b, lo, hi, score_of, n)
+        want = greedy_matching(a, b, s, n)
+        assert np.array_equal(pick, want)
+        assert np.array_equal(got, s[want])
+        seen = np.concatenate(asked) if asked else np.zeros(0, np.int64)
+        assert np.unique(seen).size == seen.size  # nobody evaluated twice
+        assert set(seen.tolist()) <= set(np.flatnonzero(open_orders(a, b, lo, hi)).tolist()) \
+            | set(want.tolist())
+
+
+def test_assignment_is_the_greedy_on_every_candidates_rate():
+    """Planner.assign (bounds, then the open and the taken pairs evaluated) against the
+    rule written out: every candidate's rate, then the greedy."""
+    from uamopt.control.planner import Planner
+    from uamopt.fleet import initial_state
+    from uamopt.physics import channel as ch
+    from uamopt.scenario import Scenario
+
+    for xi, seed in ((1 / 3, 0), (1 / 4, 1), (1 / 12, 2), (0.3, 3)):
+        sc = Scenario.model_validate({
+            "airspace": {"x_max_m": 200_000.0},
+            "ris": {"resolution_xi": xi},  # 0.3: levels not uniform, no bounds
+            "aircraft": {"generator": {"n_per_layer": 400, "spacing_m": 150.0,
+                                       "jitter_m": 15.0}},
+        })
+        st = initial_state(sc, seed)
+        st.pos[:, 0] += np.random.default_rng(seed).uniform(-20.0, 20.0, st.n)
+        pl = Planner(sc, "none")
+        pc, pk = pl.assign(st)
+        # the rule: the candidates (2 nearest carriers ahead and behind), all evaluated
+        served = np.flatnonzero(st.in_layer & (st.layer == pl.high))
+        carriers = np.flatnonzero(st.in_layer & (st.layer == pl.low))
+        cxs = carriers[np.argsort(st.pos[carriers, 0])]
+        pos = np.searchsorted(st.pos[cxs, 0], st.pos[served, 0])
+        cand = pos[:, None] + np.arange(-2, 2)[None, :]
+        ok = (cand >= 0) & (cand < cxs.size)
+        kk = np.broadcast_to(served[:, None], cand.shape)[ok]
+        ii = cxs[np.clip(cand, 0, cxs.size - 1)][ok]
+        score = ch.data_rate(pl.bs, st.pos[ii], st.pos[kk], pl.params, pl.scheme, pl.res,
+                             pl.interferer)
+        want = greedy_matching(ii, kk, score, st.n)
+        assert np.array_equal(pc, ii[want]) and np.array_equal(pk, kk[want])
+        assert np.array_equal(pl.rates(st)[pk], score[want])

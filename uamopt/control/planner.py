@@ -132,6 +132,78 @@ def greedy_matching(a: IntA, b: IntA, score: FloatA, n: int) -> IntA:
     return pick[np.argsort(rank[pick])]
 
 
+def open_orders(a: IntA, b: IntA, lo: FloatA, hi: FloatA, max_cells: int = 4_000_000
+                ) -> NDArray[np.bool_]:
+    """The pairs ``j`` whose score interval ``[lo[j], hi[j]]`` meets that of another pair
+    sharing an end with it (``a`` or ``b``): only for them can the intervals leave the
+    order against a neighbour open. Non-finite bounds are ``(-inf, inf)`` and open.
+
+    Per end, the pairs of each end value are laid out in a row of a dense
+    ``[ends, G]`` table (``G`` the most pairs of one end: a few in the simulator) and
+    compared all against all, ``[ends, G, G]``; if that table would exceed
+    ``max_cells``, every pair of an end with more than ``sqrt(max_cells / ends)`` pairs
+    counts as open (correct, only slower: it is evaluated)."""
+    m = a.size
+    bad = ~(np.isfinite(lo) & np.isfinite(hi))
+    out = bad.copy()
+    if m < 2:
+        return out
+    lo_f, hi_f = np.where(bad, -np.inf, lo), np.where(bad, np.inf, hi)
+    for end in (a, b):
+        o = np.argsort(end, kind="stable")
+        e = end[o]
+        start = np.ones(m, dtype=bool)
+        start[1:] = e[1:] != e[:-1]
+        run = np.cumsum(start) - 1
+        first = np.flatnonzero(start)
+        slot = np.arange(m) - first[run]  # place of the pair in its end's row
+        n_ends = first.size
+        g_max = max(1, int(math.isqrt(max_cells // max(n_ends, 1))))
+        big = slot >= g_max
+        if big.any():  # ends with too many pairs: all of theirs are open
+            out[o[np.isin(run, run[big])]] = True
+        g = int(min(g_max, slot.max() + 1))
+        keep = ~big
+        t_lo = np.full((n_ends, g), np.inf)
+        t_hi = np.full((n_ends, g), -np.inf)
+        t_lo[run[keep], slot[keep]] = lo_f[o[keep]]
+        t_hi[run[keep], slot[keep]] = hi_f[o[keep]]
+        meets = (t_lo[:, :, None] <= t_hi[:, None, :]) & (t_lo[:, None, :] <= t_hi[:, :, None])
+        meets[:, np.arange(g), np.arange(g)] = False  # not with itself
+        hit = np.any(meets, axis=2)[run[keep], slot[keep]]
+        out[o[keep][hit]] = True
+    return out
+
+
+def greedy_matching_bounded(a: IntA, b: IntA, lo: FloatA, hi: FloatA, score_of, n: int
+                            ) -> tuple[IntA, FloatA]:
+    """:func:`greedy_matching` of the pairs with scores known to lie in ``[lo, hi]``,
+    evaluating ``score_of(j)`` (the exact scores of the pairs ``j``) only where needed.
+    Returns ``(taken, their scores)``, the pairs in the greedy's order: the same as
+    ``greedy_matching(a, b, score, n)`` and ``score[taken]`` with every score evaluated.
+
+    Why it is the same: the greedy takes a pair iff no pair sharing an end with it that
+    comes first is taken, so what it takes depends only on the order of pairs sharing an
+    end. Pairs whose interval meets no neighbour's (:func:`open_orders`) are ordered
+    against every neighbour by their intervals; the others are evaluated. The midpoint
+    of an interval stands for a score not evaluated. The pairs taken are evaluated (their
+    scores are returned) and put in the order of the exact scores (ties: lower ``j``
+    first, as the greedy's own order)."""
+    need = open_orders(a, b, lo, hi)
+    with np.errstate(invalid="ignore"):  # non-finite bounds: open, evaluated below
+        score = 0.5 * (lo + hi)
+    j_need = np.flatnonzero(need)
+    if j_need.size:
+        score[j_need] = score_of(j_need)
+    pick = greedy_matching(a, b, score, n)
+    late = pick[~need[pick]]
+    if late.size:
+        score[late] = score_of(late)
+    s = score[pick]
+    order = np.lexsort((pick, -s))
+    return pick[order], s[order]
+
+
 def continuity_point(model: Any, x: Any, tie_rtol: float = 1e-3) -> FloatA:
     """The continuity tie-break applied to a P4 solution ``x`` of any backend.
 
@@ -264,13 +336,24 @@ class Planner:
         ok = (cand >= 0) & (cand < cxs.size)
         kk = np.broadcast_to(served[:, None], cand.shape)[ok]
         ii = cxs[np.clip(cand, 0, cxs.size - 1)][ok]
-        score = ch.data_rate(self.bs, st.pos[ii], st.pos[kk], self.params, self.scheme,
-                             self.res, self.interferer)
-        pick = greedy_matching(ii, kk, score, st.n)  # greedy best capacity (pairs ~ 4 K)
+        def score_of(j: IntA) -> FloatA:
+            return ch.data_rate(self.bs, st.pos[ii[j]], st.pos[kk[j]], self.params,
+                                self.scheme, self.res, self.interferer)
+
+        # greedy best capacity (pairs ~ 4 K); with bounds of the rates, only the pairs
+        # whose order the bounds leave open and the pairs taken are evaluated
+        bounds = ch.rate_bounds(self.bs, st.pos[ii], st.pos[kk], self.params, self.scheme,
+                                self.res, self.interferer)
+        if bounds is None:
+            score = score_of(np.arange(ii.size))
+            pick = greedy_matching(ii, kk, score, st.n)
+            rate = score[pick]
+        else:
+            pick, rate = greedy_matching_bounded(ii, kk, *bounds, score_of, st.n)
         pc, pk = ii[pick].astype(np.int64), kk[pick].astype(np.int64)
         st.server[pk] = pc
         by_k = np.argsort(pk)
-        self._scored = (st.step, pk[by_k], st.pos[pc[by_k]], st.pos[pk[by_k]], score[pick][by_k])
+        self._scored = (st.step, pk[by_k], st.pos[pc[by_k]], st.pos[pk[by_k]], rate[by_k])
         return pc, pk
 
     def _scored_rates(self, st: SimState, k: IntA) -> FloatA | None:

@@ -108,6 +108,7 @@ __all__ = [
     "interference_power",
     "evaluate_link",
     "data_rate",
+    "rate_bounds",
     "rate_timeseries",
 ]
 
@@ -607,6 +608,127 @@ def _powers(z: np.ndarray, k: int) -> np.ndarray:
         if have < k:
             zp = zp * zp if m == have // 2 else out[have - 1] * z
     return out.T
+
+# ---------------------------------------------------------------------------------
+# rigorous bounds of the rounded scheme's rate without its columns (the assignment's
+# candidates: only the pairs whose order the bounds leave open are evaluated)
+# ---------------------------------------------------------------------------------
+#: Taylor terms of :func:`_rounded_sum_estimate`: the rest is below ``n 2^-K / K!``
+#: (2.2e-5 n for K = 6): bounds about 1e-4 wide, which leave the order of hardly any two
+#: candidates of the assignment open (their rates differ by more than 1e-3 but for a few
+#: in 10^4).
+_ESTIMATE_TERMS = 6
+#: Allowance for the round-off of the estimate and of :func:`_rounded_progression_sum`
+#: (both within about 1e-13 n of the exact sum), per column.
+_ESTIMATE_ROUNDOFF = 1e-10
+
+
+@functools.lru_cache(maxsize=16)
+def _rounded_sum_table(n_columns: int, resolution_rad: float):
+    r"""Taylor coefficients of ``S(f) = sum_u exp(j Delta (round(f u) - f u))`` on the
+    intervals of ``f`` in ``[0, 1/2]`` between its break points (where some ``f u`` is a
+    half-integer, :func:`_half_fractions`), cut so that ``Delta |f - f_c| (n - 1) <= 1/2``
+    around each centre ``f_c``: there the rounded integers ``m_u`` are fixed and
+    ``S(f) = sum_k C_k (j x)^k`` with ``x = -Delta (f - f_c)`` and
+    ``C_k = sum_u u^k exp(j Delta (m_u - f_c u)) / k!`` (``|C_k (j x)^k| <= n rho^k / k!``).
+    Returns (edges [I + 1], centres [I], Re C and Im C [K, I] for
+    ``K = _ESTIMATE_TERMS``, a lookup grid: the interval of each of G equal cells of
+    ``[0, 1/2]`` at its left end, with G so fine that a cell holds at most one edge, and
+    ``rho = max Delta |f - f_c| (n - 1) <= 1/2``)."""
+    n, delta = int(n_columns), float(resolution_rad)
+    u = np.arange(n, dtype=float)
+    half, _ = _half_fractions(n)
+    edges = np.concatenate([[0.0], half[half < 0.5], [0.5]])
+    h_max = 0.5 / (delta * max(n - 1, 1))
+    w = np.diff(edges)
+    pieces = np.maximum(1, np.ceil(w / (2.0 * h_max))).astype(np.int64)
+    step = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    edges = np.append(np.repeat(edges[:-1], pieces) + np.repeat(w / pieces, pieces) * step, 0.5)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    base = np.exp(1j * delta * (np.rint(centres[:, None] * u) - centres[:, None] * u))
+    k_max = _ESTIMATE_TERMS
+    re = np.empty((k_max, centres.size))
+    im = np.empty((k_max, centres.size))
+    for k in range(k_max):
+        c = (base * u ** k).sum(axis=1) / math.factorial(k)
+        re[k], im[k] = c.real, c.imag
+    cells = int(2.0 / float(np.min(np.diff(edges)))) + 1
+    grid = np.searchsorted(edges, np.arange(cells) * (0.5 / cells), side="right") - 1
+    rho = delta * 0.5 * float(np.max(np.diff(edges))) * max(n - 1, 0)  # max |x| (n - 1)
+    for arr in (edges, centres, re, im, grid):
+        arr.flags.writeable = False
+    return edges, centres, re, im, grid, rho
+
+
+def _rounded_sum_estimate(psi, n_columns: int, resolution_rad: float):
+    """``(estimate, ok, tol)`` of :func:`_rounded_progression_sum` per row: where ``ok``,
+    the estimate is within ``tol * n`` of it (the Taylor rest and a round-off allowance;
+    ``tol <= 2.3e-5``, less for fine resolutions). Rows within 1e-9 of an edge of
+    :func:`_rounded_sum_table` (every quantiser tie is one; there the quantiser's
+    round-off decides the levels) are not ``ok``. None when the levels are not uniform
+    (``2 pi / Delta`` not an integer).
+
+    With ``y = -psi / Delta = p + f`` (``p`` the nearest integer) the sum is
+    ``sum_u exp(j Delta (round(f u) - f u))``: a function of ``|f|`` in ``[0, 1/2]``
+    (conjugated for ``f < 0``), evaluated from the table (about a dozen terms per row
+    instead of ``n`` columns)."""
+    flat = np.asarray(psi, dtype=float).reshape(-1)
+    n, delta = int(n_columns), float(resolution_rad)
+    if _rounding_eps(flat, n, delta, _n_levels(delta)) is None:
+        return None
+    y = flat * (-1.0 / delta)
+    f = y - np.rint(y)
+    a = np.abs(f)
+    edges, centres, c_re, c_im, grid, rho = _rounded_sum_table(n, delta)
+    cell = np.minimum((a * (2.0 * grid.size)).astype(np.intp), grid.size - 1)
+    j = grid[cell]
+    j += a >= edges[j + 1]  # the one edge a cell may hold
+    j = np.minimum(j, centres.size - 1)
+    ok = (np.minimum(a - edges[j], edges[j + 1] - a) > 1e-9) & np.isfinite(flat)
+    x = -delta * (a - centres[j])
+    re, im = c_re[-1][j], c_im[-1][j]
+    for k in range(c_re.shape[0] - 2, -1, -1):  # Horner in j x (tables small: in cache)
+        re, im = c_re[k][j] - x * im, c_im[k][j] + x * re
+    im = np.where(f < 0.0, -im, im)
+    k = c_re.shape[0]  # the rest: sum_{i >= k} rho^i / i! per column
+    tol = rho ** k / math.factorial(k) / (1.0 - rho / (k + 1)) + _ESTIMATE_ROUNDOFF
+    return re + 1j * im, ok, tol
+
+
+def rate_bounds(bs, ris, ac_k, params: ChannelParams, scheme: str,
+                resolution_rad: float | None = None,
+                interference: Interferer | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(lo, hi)`` [bit/s] with ``lo <= data_rate(...) <= hi`` per sample, for the
+    ``discrete`` scheme, at a fraction of :func:`data_rate`'s cost (no columns):
+    intervals about 1e-4 wide (relative), ``(-inf, inf)`` for samples next to a quantiser
+    tie. None for other schemes (or non-uniform levels): evaluate them.
+
+    The RIS term is ``sqrt(L) |a| S`` with ``S`` known within ``tol sqrt(L)``
+    (:func:`_rounded_sum_estimate`), so ``|h|`` is known within ``L |a| tol``; the rate
+    is increasing in ``|h|``; a relative 1e-12 covers the round-off of the rate's own
+    evaluation."""
+    if scheme != "discrete" or resolution_rad is None:
+        return None
+    g = _Geometry.of(bs, ris, ac_k, params)
+    n = params.n_columns
+    est = _rounded_sum_estimate(g.psi, n, resolution_rad)
+    if est is None:
+        return None
+    s, ok, tol = est
+    amp = n * g.mag.reshape(-1)
+    h = np.abs(g.c.reshape(-1) + amp * s)
+    slack = amp * (n * tol)
+    interf = np.broadcast_to(interference_power(ris, ac_k, params, interference),
+                             g.psi.shape).reshape(-1)
+    scale = params.tx_power_w / (params.noise_power_w + interf)
+
+    def rate(hh: np.ndarray) -> np.ndarray:
+        return params.bandwidth_hz * np.log1p(hh * hh * scale) / np.log(2.0)
+
+    lo = np.where(ok, rate(np.maximum(h - slack, 0.0)) * (1.0 - 1e-12), -np.inf)
+    hi = np.where(ok, rate(h + slack) * (1.0 + 1e-12), np.inf)
+    return lo.reshape(g.psi.shape), hi.reshape(g.psi.shape)
+
 
 def fixed_phases(shape_or_terms, params: ChannelParams) -> np.ndarray:
     """Theta = 0 in column form: zeros of shape batch + (sqrt(L),).

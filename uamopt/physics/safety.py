@@ -421,13 +421,13 @@ def conflict_pairs(
     # the round-off of the shift).
     fol = np.flatnonzero(dh[js] > 0.0)
     occupied = np.bincount(bk, minlength=int(bk[-1]) + 2) > 0
-    who, q = [fol], [ks[fol]]
+    who, qs = [fol], [ks[fol]]
     for o in (-1, 1):
         use = fol[occupied[bk[fol] + o]]
         who.append(use)
-        q.append(ks[use] + o * off)
+        qs.append(ks[use] + o * off)
     fq = js[np.concatenate(who)]
-    q = np.concatenate(q)
+    q = np.concatenate(qs)
     lo = np.searchsorted(ks, q - tol, side="left")
     hi = np.searchsorted(ks, q + dh[fq] + tol, side="right")
     cnt = hi - lo

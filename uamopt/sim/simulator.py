@@ -229,8 +229,8 @@ class Simulator:
             a_pol = np.asarray(self.policy(st, fields), dtype=float)
             for hook in on_step:
                 hook(self, fields, a_pol)
-            bad = st.in_layer & ~np.all(np.isfinite(a_pol), axis=1)
-            if np.any(bad):
+            bad = _rows_not_finite(st.in_layer, a_pol)
+            if bad is not None:
                 raise SimulationError(
                     f"the {self.policy_name} policy returned a non-finite acceleration at step "
                     f"{k} (t = {t:.2f} s) for aircraft {np.flatnonzero(bad).tolist()}",
@@ -238,7 +238,8 @@ class Simulator:
             a = limit_acceleration(np.where(st.in_layer[:, None], a_pol, 0.0), st.vel, dt,
                                    a_max, v_max)
             sw = st.sw_state == SWITCHING
-            a = np.where(sw[:, None], self.switcher.accelerations(st), a)
+            if sw.any():
+                a = np.where(sw[:, None], self.switcher.accelerations(st), a)
             a[~st.active] = 0.0
             st.accel_prev = a.copy()
             log.record(k, st, fields, fields.accel, a, self.planner.rates(st), ds)
@@ -248,12 +249,16 @@ class Simulator:
                 self._close_open(t)
                 break
             act = st.active
-            p_new, v_new = double_integrator_step(st.pos[act], st.vel[act], a[act], dt)
-            st.pos[act], st.vel[act] = p_new, v_new
+            if act.all():  # the same element-wise step without gathering the rows
+                p_new, v_new = double_integrator_step(st.pos, st.vel, a, dt)
+                st.pos[:], st.vel[:] = p_new, v_new
+            else:
+                p_new, v_new = double_integrator_step(st.pos[act], st.vel[act], a[act], dt)
+                st.pos[act], st.vel[act] = p_new, v_new
             st.step = k + 1
             log.events.extend(self.switcher.advance(st, t + dt))
-            bad = act & ~(np.all(np.isfinite(st.pos), axis=1) & np.all(np.isfinite(st.vel), axis=1))
-            if np.any(bad):
+            bad = _rows_not_finite(act, st.pos, st.vel)
+            if bad is not None:
                 raise SimulationError(
                     f"NaN/inf in the state after step {k} (t = {t + dt:.2f} s) for aircraft "
                     f"{np.flatnonzero(bad).tolist()}", field="state")
@@ -265,6 +270,20 @@ class Simulator:
             st.sw_state[gone] = IDLE
             st.goal[gone] = np.nan
         return log
+
+
+def _rows_not_finite(rows: np.ndarray, *arrays: np.ndarray) -> np.ndarray | None:
+    """Mask of the ``rows`` where some ``[N, 2]`` array holds NaN or inf, or None if there
+    are none. Every step checks; a finite sum of all values means every value is finite
+    (one pass, no mask), otherwise the rows are checked one by one."""
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge sum only means: check rows
+        if all(np.isfinite(np.sum(a)) for a in arrays):
+            return None
+    ok = np.ones(rows.shape, dtype=bool)
+    for a in arrays:
+        ok &= np.all(np.isfinite(a), axis=1)
+    bad = rows & ~ok
+    return bad if np.any(bad) else None
 
 
 def simulate(scenario, **kw: Any) -> SimLog:
