@@ -1,53 +1,84 @@
-"""Per-decision time of the ``assignment`` switching policy.
+"""Per-decision time of the ``assignment`` switching policy: prediction + MILP.
 
     python benchmarks/bench_assignment.py [--sizes 5,20,50] [--duration 10] [--seed 0]
         [--repeat 3]
 
 Paper geometry (n aircraft per layer uniformly in [0, 2000] m, starting in conflict),
-planner none. Every MILP the flight solves is recorded (its inputs) and solved again
-``--repeat`` times, interleaved, two ways on the identical instance: as the policy does
-(candidates linked to nobody decided alone, the rest in one HiGHS call) and as one MILP
-over everything (the former way). Reported per size: MILP time (build + HiGHS) median /
-95th percentile / max [ms] of each way, the ratio of the medians and of the maxima, and
-the prediction time logged in the flight (sampling the 3-D rule along every option,
-:func:`uamopt.control.assignment.predict`); then the same percentiles in CPU time of
-this process (less sensitive to other jobs on a shared machine than wall clock). The
-issue's target is the MILP solve <= 10 ms per decision at 50 per layer. Repeat and read
-the ranges.
+planner none. The flight records every decision: the state it was taken from and the
+MILP's inputs. Each is replayed ``--repeat`` times, interleaved:
+
+* the whole decision, :meth:`uamopt.control.layer_switch.LayerSwitcher.decide` on the
+  recorded state (the prediction, :func:`uamopt.control.assignment.predict` and the code
+  around it, then the MILP as the policy solves it);
+* the MILP alone, two ways on the identical instance: as the policy does (by parts:
+  forced stays, components, enumeration or HiGHS) and as one HiGHS call over everything
+  (the reference), both with a 10 s time limit (:data:`LIMIT_S`). Their objectives must
+  agree (1e-9 relative): printed per size, with the number of instances whose choice
+  differs (a tie: same objective, another optimum).
+
+Reported per size: median / 95th percentile / max [ms] of the whole decision, its
+prediction part and the MILP (both ways), in wall-clock and in CPU time of this process
+(``time.process_time``; less sensitive to other jobs on a shared machine). The issue's
+target is <= 10 ms per decision at 50 per layer. Repeat and read the ranges.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 
 import numpy as np
 
 import uamopt.control.assignment as assignment
+from uamopt.control.layer_switch import LayerSwitcher
 from uamopt.scenario import Scenario
 from uamopt.sim import Simulator
 
 
-def record(n: int, duration_s: float, seed: int):
-    """Fly the instance; returns the recorded MILP inputs and the flight's decisions."""
-    sc = Scenario.model_validate({
+def scenario(n: int, duration_s: float, seed: int) -> Scenario:
+    return Scenario.model_validate({
         "time": {"duration_s": duration_s}, "airspace": {"x_max_m": 4000.0},
         "layer_switching": {"policy": "assignment"},
         "aircraft": {"allow_start_in_conflict": True,
                      "generator": {"placement": "uniform", "n_per_layer": n, "seed": seed}}})
-    calls = []
-    solve = assignment.solve_assignment
 
-    def spy(**kw):
+
+#: HiGHS time limit of the replayed MILPs [s]: generous, so that on a loaded machine the
+#: reference is not cut short and the objectives can be compared on every instance.
+LIMIT_S = 10.0
+
+
+def record(n: int, duration_s: float, seed: int):
+    """Fly the instance; returns the scenario, the recorded decision states
+    ``(state, pairs, d_safe)`` and the MILP inputs of each decision."""
+    sc = scenario(n, duration_s, seed)
+    states, calls = [], []
+    decide, solve = LayerSwitcher.decide, assignment.solve_assignment
+
+    def spy_decide(self, st, pairs, d_safe):
+        states.append((copy.deepcopy(st), copy.deepcopy(pairs), np.array(d_safe)))
+        return decide(self, st, pairs, d_safe)
+
+    def spy_solve(**kw):
         calls.append(kw)
         return solve(**kw)
 
-    assignment.solve_assignment = spy
+    LayerSwitcher.decide, assignment.solve_assignment = spy_decide, spy_solve
     try:
-        log = Simulator(sc, planner="none", policy="gradient", seed=seed).run()
+        Simulator(sc, planner="none", policy="gradient", seed=seed).run()
     finally:
-        assignment.solve_assignment = solve
-    return calls, log.events_of("decision")
+        LayerSwitcher.decide, assignment.solve_assignment = decide, solve
+    return sc, states, calls
+
+
+def _objective(d, kw) -> float:
+    return d.predicted_conflict_s + kw["switch_cost_s"] * int(np.count_nonzero(d.target >= 0))
+
+
+def _fmt(x) -> str:
+    p = np.percentile(x, [50, 95, 100])
+    return f"{p[0]:6.2f} /{p[1]:6.2f} /{p[2]:6.2f}"
 
 
 def main() -> None:
@@ -57,38 +88,62 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args()
-    print(f"{'N/layer':>7} {'MILPs':>5} {'cand':>5} {'vars':>5} {'joint':>5} "
-          f"{'policy ms med/p95/max':>22} {'one MILP ms med/p95/max':>24} "
-          f"{'ratio med/max':>13} {'predict ms med/max':>19}")
+    solve = assignment.solve_assignment
     for n in map(int, a.sizes.split(",")):
-        calls, dec = record(n, a.duration, a.seed)
+        sc, states, calls = record(n, a.duration, a.seed)
         if not calls:
-            print(f"{n:>7} no decision")
+            print(f"N={n}: no decision")
             continue
-        t = {True: [], False: []}
-        cpu = {True: [], False: []}
-        joint = []
-        for _ in range(a.repeat):
-            for kw in calls:
-                for way in (True, False):  # interleaved: same load for both
+        sw = LayerSwitcher(sc)
+        keys = ("decision", "prediction", "MILP by parts", "MILP one call")
+        wall: dict[str, list[float]] = {k: [] for k in keys}
+        cpu: dict[str, list[float]] = {k: [] for k in keys}
+        inner: list[tuple[float, float]] = []
+
+        def timed_solve(inner=inner, **kw):
+            c0, t0 = time.process_time(), time.perf_counter()
+            d = solve(**kw)
+            inner.append((time.perf_counter() - t0, time.process_time() - c0))
+            return d
+
+        worst, differ, n_ok = 0.0, 0, 0
+        for rep in range(a.repeat):
+            for (st, pairs, ds), kw in zip(states, calls):  # interleaved: same load for all
+                assignment.solve_assignment = timed_solve
+                try:
                     c0, t0 = time.process_time(), time.perf_counter()
-                    d = assignment.solve_assignment(**kw, decompose=way)
-                    t[way].append(1e3 * (time.perf_counter() - t0))
-                    cpu[way].append(1e3 * (time.process_time() - c0))
-                    if way:
-                        joint.append(d.extras["n_joint"])
-        p = {w: np.percentile(t[w], [50, 95, 100]) for w in t}
-        pc = {w: np.percentile(cpu[w], [50, 95, 100]) for w in cpu}
-        pred = 1e3 * np.array([e["predict_time_s"] for e in dec])
-        print(f"{n:>7} {len(calls):>5} {np.mean([c['n_cand'] for c in calls]):>5.0f} "
-              f"{np.mean([e['n_vars'] for e in dec]):>5.0f} {np.mean(joint):>5.0f} "
-              f"{p[True][0]:>8.2f} /{p[True][1]:>5.2f} /{p[True][2]:>6.2f} "
-              f"{p[False][0]:>9.2f} /{p[False][1]:>5.2f} /{p[False][2]:>6.2f} "
-              f"{p[False][0] / p[True][0]:>6.1f} /{p[False][2] / p[True][2]:>5.1f} "
-              f"{np.median(pred):>9.1f} /{pred.max():>7.1f}")
-        print(f"{'':>7} CPU time [ms]: policy {pc[True][0]:.2f} / {pc[True][1]:.2f} / "
-              f"{pc[True][2]:.2f}, one MILP {pc[False][0]:.2f} / {pc[False][1]:.2f} / "
-              f"{pc[False][2]:.2f}")
+                    sw.decide(st, pairs, ds)
+                    w, c = time.perf_counter() - t0, time.process_time() - c0
+                finally:
+                    assignment.solve_assignment = solve
+                mw, mc = inner.pop()
+                wall["decision"].append(1e3 * w)
+                cpu["decision"].append(1e3 * c)
+                wall["prediction"].append(1e3 * (w - mw))
+                cpu["prediction"].append(1e3 * (c - mc))
+                got = {}
+                for key, way in (("MILP by parts", True), ("MILP one call", False)):
+                    c0, t0 = time.process_time(), time.perf_counter()
+                    got[way] = solve(**{**kw, "time_limit_s": LIMIT_S}, decompose=way)
+                    wall[key].append(1e3 * (time.perf_counter() - t0))
+                    cpu[key].append(1e3 * (time.process_time() - c0))
+                if rep == 0 and got[True].ok and got[False].ok:
+                    o1, o0 = _objective(got[True], kw), _objective(got[False], kw)
+                    worst = max(worst, abs(o1 - o0) / max(1.0, abs(o0)))
+                    differ += not np.array_equal(got[True].target, got[False].target)
+                    n_ok += 1
+        ex = [solve(**kw) for kw in calls]
+        print(f"N={n}/layer: {len(calls)} decisions, {np.mean([k['n_cand'] for k in calls]):.0f} "
+              f"candidates, {np.mean([e.n_vars for e in ex]):.0f} MILP variables; by parts "
+              f"{np.mean([e.extras.get('n_free', np.nan) for e in ex]):.1f} candidates left free, largest "
+              f"component {max(e.extras.get('largest', -1) for e in ex)}, "
+              f"{sum(e.extras.get('n_highs', 1) > 0 for e in ex)} decisions needed HiGHS")
+        agree = "agree" if worst <= 1e-9 else "DISAGREE"
+        print(f"  objectives by parts vs one call: {agree} on {n_ok} instances (max relative "
+              f"difference {worst:.1e}); choice differs (ties) on {differ}")
+        print(f"  {'ms median / p95 / max':<22} {'wall':>24} {'CPU':>24}")
+        for k in keys:
+            print(f"  {k:<22} {_fmt(wall[k]):>24} {_fmt(cpu[k]):>24}")
 
 
 if __name__ == "__main__":

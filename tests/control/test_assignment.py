@@ -77,9 +77,9 @@ def test_milp_matches_enumeration(seed):
     assert d.predicted_conflict_s + kw["switch_cost_s"] * n_sw == pytest.approx(_enumerate(kw))
 
 
-def test_milp_candidates_alone_match_enumeration():
-    """Candidates linked to nobody are decided without the solver: same optimum."""
-    alone = 0
+def test_milp_by_parts_matches_enumeration():
+    """Candidates in separate components are solved apart: same optimum."""
+    split = 0
     for seed in range(16):
         kw = _instance(np.random.default_rng(100 + seed), C=6, link=0.25)
         kw["opt_land"] = kw["opt_land"] + 2000.0 * kw["opt_c"]  # landings far apart
@@ -87,8 +87,95 @@ def test_milp_candidates_alone_match_enumeration():
         assert d.ok
         n_sw = int(np.count_nonzero(d.target >= 0))
         assert d.predicted_conflict_s + kw["switch_cost_s"] * n_sw == pytest.approx(_enumerate(kw))
-        alone += kw["n_cand"] - d.extras["n_joint"]
-    assert alone >= 16  # the decomposition was exercised
+        split += d.extras["n_components"] >= 2
+    assert split >= 8  # the decomposition was exercised
+
+
+def _line_instance(rng, C=40):
+    """A layer line: candidates sorted along x in two layers, pair terms between
+    neighbours, options to the other layer that need the candidates near the landing
+    point to leave, or a little farther to stay (leader departure), some candidates
+    without an option (their stays are forced)."""
+    layer = rng.integers(1, 3, C)
+    x = np.sort(rng.uniform(0, 2000, C))
+    options = [(c, 3 - layer[c]) for c in range(C) if rng.random() < 0.6]
+    opt_c = np.array([c for c, _ in options], dtype=np.int64)
+    n_opt = opt_c.size
+    land = x[opt_c] + rng.uniform(300, 500, n_opt)
+    pairs_cc = [(i, j, 0.5 * int(rng.integers(1, 21))) for i in range(C) for j in range(i + 1, C)
+                if layer[i] == layer[j] and x[j] - x[i] < 120 and rng.random() < 0.8]
+    requires = [(o, c) for o in range(n_opt) for c in range(C)
+                if layer[c] == 3 - layer[opt_c[o]] and abs(x[c] - land[o]) < 60 and rng.random() < 0.5]
+    exclusive = [(a, b) for a in range(n_opt) for b in range(a + 1, n_opt)
+                 if abs(x[opt_c[a]] - x[opt_c[b]]) < 150 and rng.random() < 0.3]
+    stay_if = [(o, c, int(rng.choice([-1, min(c + 1, C - 1)]))) for o in range(n_opt)
+               for c in range(C) if layer[c] == 3 - layer[opt_c[o]]
+               and 60 <= abs(x[c] - land[o]) < 150 and rng.random() < 0.3]
+    return dict(n_cand=C, opt_c=opt_c, opt_l=np.array([L for _, L in options], dtype=np.int64),
+                opt_land=land, opt_cost=0.5 * rng.integers(0, 16, n_opt),
+                stay_cost=0.5 * rng.integers(0, 16, C), pairs_cc=pairs_cc,
+                exclusive=np.array(exclusive, dtype=np.int64).reshape(-1, 2),
+                requires=np.array(requires, dtype=np.int64).reshape(-1, 2),
+                stay_if=np.array(stay_if, dtype=np.int64).reshape(-1, 3),
+                land_sep_m=np.full(n_opt, 112.0), switch_cost_s=0.5, time_limit_s=10.0)
+
+
+@pytest.mark.parametrize("enumerate_max", [1, 4096])
+@pytest.mark.parametrize("seed", range(8))
+def test_milp_by_parts_matches_one_highs_call(seed, enumerate_max, monkeypatch):
+    """Forced stays, components and enumeration (or HiGHS per component, with
+    ENUMERATE_MAX = 1) give the optimum of one HiGHS call over everything."""
+    import uamopt.control.assignment as assignment
+
+    monkeypatch.setattr(assignment, "ENUMERATE_MAX", enumerate_max)
+    kw = _line_instance(np.random.default_rng(seed))
+    parts, one = solve_assignment(**kw), solve_assignment(**kw, decompose=False)
+    assert parts.ok and one.ok
+    obj = [d.predicted_conflict_s + 0.5 * np.count_nonzero(d.target >= 0) for d in (parts, one)]
+    assert obj[0] == pytest.approx(obj[1], rel=1e-9, abs=1e-9)
+    assert parts.extras["n_components"] >= 2
+    if enumerate_max == 1:  # every component went to HiGHS
+        assert parts.extras["n_highs"] == parts.extras["n_free"] > 0
+
+
+def test_forced_stays_propagate_along_requirements():
+    """0 may land only if 1 leaves, 1 only if 2 leaves, 2 cannot leave: nobody goes,
+    however cheap the manoeuvres, and no solver is needed."""
+    d = solve_assignment(n_cand=3, opt_c=np.array([0, 1]), opt_l=np.array([2, 2]),
+                         opt_land=np.array([0.0, 1000.0]), opt_cost=np.zeros(2),
+                         stay_cost=np.array([9.0, 9.0, 0.0]), pairs_cc=[(0, 1, 5.0)],
+                         exclusive=np.zeros((0, 2), dtype=np.int64),
+                         requires=np.array([[0, 1], [1, 2]]), land_sep_m=np.full(2, 100.0),
+                         switch_cost_s=0.5, time_limit_s=1.0)
+    assert d.ok and d.extras["n_free"] == 0
+    assert np.all(d.target == -1) and d.predicted_conflict_s == 23.0
+
+
+def test_milp_ties_go_to_fewest_manoeuvres_then_enumeration_order():
+    base = dict(opt_l=np.array([2, 2]), opt_land=np.array([0.0, 1000.0]),
+                exclusive=np.zeros((0, 2), dtype=np.int64), land_sep_m=np.full(2, 100.0),
+                switch_cost_s=0.5, time_limit_s=1.0)
+    # a lone candidate: staying (1.0) ties with switching (0.5 + 0.5): it stays
+    d = solve_assignment(n_cand=1, opt_c=np.array([0]), opt_cost=np.array([0.5]),
+                         stay_cost=np.array([1.0]), pairs_cc=[], **{**base, "opt_l": np.array([2]),
+                                                                   "opt_land": np.zeros(1),
+                                                                   "land_sep_m": np.ones(1)})
+    assert d.ok and d.target.tolist() == [-1]
+    # two in conflict (2 pair-s): either one switching costs 0.5, both 1.0: one goes, the
+    # later in the enumeration (candidate 0 stays first)
+    d = solve_assignment(n_cand=2, opt_c=np.array([0, 1]), opt_cost=np.zeros(2),
+                         stay_cost=np.zeros(2), pairs_cc=[(0, 1, 2.0)], **base)
+    assert d.ok and d.target.tolist() == [-1, 2]
+
+
+def test_milp_time_limit_applies_to_highs_not_to_enumeration():
+    kw = {**_line_instance(np.random.default_rng(0)), "time_limit_s": 1e-9}
+    d = solve_assignment(**kw)  # small components, enumerated: bounded, not timed
+    assert d.ok and d.extras["n_highs"] == 0
+    kw = {**_line_instance(np.random.default_rng(2)), "time_limit_s": 1e-9}
+    d = solve_assignment(**kw)  # a component of 18 candidates goes to HiGHS
+    assert d.extras["n_highs"] > 0
+    assert d.status == 1 and not d.ok and np.all(d.target == -1)
 
 
 def _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, dt, horizon, every, sub=10):
@@ -180,6 +267,110 @@ def test_predict_matches_hand_stepping():
     assert between  # the case has passes the samples alone would miss
 
 
+def _predict_reference(pos, vel, active, plan_k, plan_n, plan_ax, plan_ay, d_h, *, dt,
+                       horizon_s, sample_s, c_vert, vertical_min_m):
+    """The former :func:`predict`, kept as the reference: a Python loop over the steps, all
+    samples side by side in one :func:`conflict_pairs` call, pairs by ``np.unique``."""
+    from uamopt.physics.kinematics import SwitchPlan, schedule_accel
+    from uamopt.physics.safety import conflict_pairs
+
+    m = pos.shape[0]
+    every = max(1, int(round(sample_s / dt)))
+    n_steps = int(np.ceil(horizon_s / dt))
+    plan = SwitchPlan(n_steps=plan_n, a_x=plan_ax, a_y=plan_ay, dt=dt)
+    p, v = pos.astype(float).copy(), vel.astype(float).copy()
+    snaps_p, snaps_v = [p.copy()], [v.copy()]
+    for k in range(n_steps):
+        ax, ay, _ = schedule_accel(plan, plan_k + k)
+        a = np.stack([ax, ay], axis=1)
+        p += v * dt + 0.5 * a * dt * dt
+        v += a * dt
+        if (k + 1) % every == 0:
+            snaps_p.append(p.copy())
+            snaps_v.append(v.copy())
+    S = len(snaps_p)
+    P = np.concatenate(snaps_p)
+    V = np.concatenate(snaps_v)
+    span = float(np.ptp(P[:, 0])) + 4.0 * float(np.max(d_h)) + 1.0
+    P[:, 0] += np.repeat(np.arange(S) * span, m)
+    f, lead = conflict_pairs(P, V, np.tile(d_h, S), c_vert=c_vert,
+                             vertical_min_m=vertical_min_m, active=np.tile(active, S))
+    if f.size == 0:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e.copy(), e.copy(), np.zeros(0)
+    dp, dv = P[lead] - P[f], V[lead] - V[f]
+    k = f // m  # sample of the pair
+    half = 0.5 * every * dt
+    vv = np.einsum("ij,ij->i", dv, dv)
+    tau = np.where(vv > 0.0, -np.einsum("ij,ij->i", dp, dv) / np.where(vv > 0.0, vv, 1.0), 0.0)
+    tau = np.clip(tau, np.where(k == 0, 0.0, -half), np.where(k == S - 1, 0.0, half))
+    dist = np.hypot(dp[:, 0] + dv[:, 0] * tau, dp[:, 1] + dv[:, 1] * tau)
+    a, b = f % m, lead % m
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    code = lo * m + hi
+    uniq, inv, count = np.unique(code, return_inverse=True, return_counts=True)
+    dmin = np.full(uniq.size, np.inf)
+    np.minimum.at(dmin, inv, dist)
+    return uniq // m, uniq % m, count, dmin
+
+
+def _random_points(rng, n):
+    """A decision's points: aircraft in layers 1 and 2 (some switching, some gone), then
+    one ghost per candidate option starting where its aircraft is, switching now."""
+    layer = rng.integers(1, 3, n)
+    pos = np.stack([rng.uniform(0, 1500, n), 100.0 * layer], 1)
+    vel = np.stack([np.where(layer == 2, 60.0, 45.0) + rng.uniform(-8, 8, n), np.zeros(n)], 1)
+    sw = rng.random(n) < 0.2
+    plan_n = np.where(sw, rng.integers(80, 100, n), 0)
+    plan_k = np.where(sw, rng.integers(0, 80, n), 0)
+    up = np.where(layer == 1, 1.0, -1.0)
+    ay = np.where(sw, 4.7 * up, 0.0)
+    vel[sw, 1] = rng.uniform(0, 20, int(sw.sum())) * up[sw]
+    pos[sw, 1] += rng.uniform(0, 60, int(sw.sum())) * up[sw]
+    ax = np.where(sw, rng.uniform(-1.6, 1.6, n), 0.0)
+    active = rng.random(n) > 0.05
+    g = np.flatnonzero(~sw & (rng.random(n) < 0.5))  # ghosts of options
+    pos = np.concatenate([pos, pos[g]])
+    vel = np.concatenate([vel, vel[g]])
+    if g.size > 2:  # ties: two points at one x (and one height)
+        pos[-1] = pos[-2]
+    plan_n = np.concatenate([plan_n, rng.integers(85, 95, g.size)])
+    plan_k = np.concatenate([plan_k, np.zeros(g.size, np.int64)])
+    ax = np.concatenate([ax, rng.uniform(-1.6, 1.6, g.size)])
+    ay = np.concatenate([ay, 4.7 * up[g]])
+    active = np.concatenate([active, np.ones(g.size, bool)])
+    d_h = np.where(vel[:, 0] > 52, 112.0, 72.0) + rng.uniform(-5, 5, pos.shape[0])
+    return pos, vel, active, plan_k, plan_n, ax, ay, d_h
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_predict_equals_the_former_implementation_bit_for_bit(seed):
+    """Samples by cumulative sums and the pair search by swept intervals give exactly
+    (every bit) the former step loop and one-call detector's pairs, counts and closest
+    approaches: the decisions built on them cannot change."""
+    rng = np.random.default_rng(seed)
+    args = _random_points(rng, int(rng.integers(2, 120)))
+    kw = dict(dt=0.1, horizon_s=float(rng.choice([3.0, 10.0])), sample_s=0.5, c_vert=1.0,
+              vertical_min_m=30.0)
+    got, want = predict(*args, **kw), _predict_reference(*args, **kw)
+    assert want[0].size or seed < 2  # most cases have conflicts
+    for g, w in zip(got, want):
+        assert g.dtype == w.dtype and g.shape == w.shape
+        assert np.array_equal(g, w)
+
+
+def test_predict_without_conflicts_or_with_one_point():
+    pos = np.array([[0.0, 100.0], [1000.0, 100.0], [0.0, 200.0]])
+    vel = np.array([[45.0, 0.0], [45.0, 0.0], [60.0, 0.0]])
+    z = np.zeros(3, np.int64)
+    kw = dict(dt=0.1, horizon_s=5.0, sample_s=0.5, c_vert=1.0, vertical_min_m=30.0)
+    for act in (np.ones(3, bool), np.array([True, False, False])):
+        got = predict(pos, vel, act, z, z, np.zeros(3), np.zeros(3), np.full(3, 72.0), **kw)
+        want = _predict_reference(pos, vel, act, z, z, np.zeros(3), np.zeros(3),
+                                  np.full(3, 72.0), **kw)
+        assert all(g.size == 0 and np.array_equal(g, w) for g, w in zip(got, want))
+
+
 def _crowded(policy, n=8, duration_s=6.0, **ls):
     return Scenario.model_validate({
         "time": {"duration_s": duration_s}, "airspace": {"x_max_m": 4000.0},
@@ -196,8 +387,40 @@ def test_assignment_policy_switches_and_logs_decisions():
     assert not log.events_of("request")  # no Alg. 3 state machine
 
 
-def test_assignment_time_limit_falls_back_to_alg3():
-    # big enough that HiGHS's presolve does not finish it within the limit by itself
+def test_decide_skips_impossible_options_without_changing_the_decision(monkeypatch):
+    """Options whose blocker cannot leave are not predicted (their ghosts take no part):
+    every decision of a dense flight equals the one predicting every option."""
+    import uamopt.control.assignment as assignment
+    import uamopt.control.layer_switch as layer_switch
+
+    decide = layer_switch.LayerSwitcher.decide
+    seen = []
+
+    def both(self, st, pairs, d_safe):
+        pruned = decide(self, st, pairs, d_safe)
+        with monkeypatch.context() as m:
+            m.setattr(assignment, "possible_options", lambda n, oc, rq: np.ones(np.size(oc), bool))
+            full = decide(self, st, pairs, d_safe)
+        seen.append((pruned, full))
+        return pruned
+
+    monkeypatch.setattr(layer_switch.LayerSwitcher, "decide", both)
+    Simulator(_crowded("assignment", n=30, duration_s=2.0, assignment_time_limit_s=10.0),
+              planner="none", seed=0).run()
+    assert seen
+    for pruned, full in seen:
+        assert pruned.ok and full.ok
+        assert np.array_equal(pruned.target, full.target)
+        assert pruned.predicted_conflict_s == full.predicted_conflict_s
+        assert pruned.predicted_stay_s == full.predicted_stay_s
+    assert sum(p.n_vars < f.n_vars for p, f in seen) > len(seen) // 2  # options were skipped
+
+
+def test_assignment_time_limit_falls_back_to_alg3(monkeypatch):
+    import uamopt.control.assignment as assignment
+
+    # every component to HiGHS, big enough that its presolve does not finish within the limit
+    monkeypatch.setattr(assignment, "ENUMERATE_MAX", 1)
     log = Simulator(_crowded("assignment", n=30, duration_s=3.0, assignment_time_limit_s=1e-9),
                     planner="none", seed=0).run()
     fb = log.events_of("assignment_fallback")

@@ -413,7 +413,12 @@ class LayerSwitcher:
     def decide(self, st: SimState, pairs: tuple[IntA, IntA], d_safe: FloatA):
         """The ``assignment`` MILP for the current state (:mod:`uamopt.control.assignment`);
         returns its :class:`~uamopt.control.assignment.Decision` (nothing is applied)."""
-        from uamopt.control.assignment import SAMPLE_S, predict, solve_assignment
+        from uamopt.control.assignment import (
+            SAMPLE_S,
+            possible_options,
+            predict,
+            solve_assignment,
+        )
 
         t0 = time.perf_counter()
         cfg, sc = self.cfg, self.sc
@@ -445,13 +450,16 @@ class LayerSwitcher:
         stay_o, stay_c, stay_j = renum[dep_r[live]], dep_c[live], dep_j[live]
         ai = cand[oc]
         n_o = oc.size
+        # options that no feasible choice can take (their blocker cannot leave) need no
+        # prediction: their ghosts take no part (dropped below; same optimum)
+        possible = possible_options(C, oc, np.stack([need_o, where[need_j]], axis=1))
         plan = layer_switch_plan(self._profile(st.vel[ai, 0], st.pos[ai, 1], ol), self.dt)
         # points: every aircraft as it flies on, then one ghost per option flying its switch
         sw = st.active & (st.sw_state == SWITCHING)
         v_ghost = np.maximum(np.abs(st.vel[ai, 0]), self.speeds[ol])
         a, b, count, dmin = predict(
             np.concatenate([st.pos, st.pos[ai]]), np.concatenate([st.vel, st.vel[ai]]),
-            np.concatenate([st.active, np.ones(n_o, bool)]),
+            np.concatenate([st.active, possible]),
             np.concatenate([np.where(sw, st.sw_k, 0), np.zeros(n_o, np.int64)]),
             np.concatenate([np.where(sw, st.sw_n, 0), plan.n_steps]),
             np.concatenate([np.where(sw, st.sw_ax, 0.0), plan.a_x]),
@@ -501,6 +509,7 @@ class LayerSwitcher:
         # a manoeuvre must not be predicted to bring the aircraft closer to anyone than
         # staying would, or than the vertical floor of the protection zone
         keep = (opt_dmin >= np.minimum(stay_dmin[oc], sc.safety.vertical_min_m) - 1e-9) & ~worse
+        keep &= possible
         oc, ol, ai = oc[keep], ol[keep], ai[keep]
         new_index = np.cumsum(keep) - 1
         both_kept = keep[ex_a] & keep[ex_b]
