@@ -64,3 +64,30 @@ def test_verbosity_after_the_command_and_no_bar_off_a_terminal(
     assert ("uamopt: delay bounds:" in res.stderr) is steps_shown, res.stderr
     assert "━" not in res.stderr  # rich's bar
     assert res.stdout.lstrip().startswith("{")  # stdout: the results only
+
+
+def test_simulate_path_imports_no_other_solver() -> None:
+    """What ``uamopt simulate`` runs before the flight (the command built without help,
+    the planner checked, the scenario read, the simulator set up) imports no solver it
+    does not use (CasADi, CVXPY, OSQP's SciPy), nor SciPy at all, nor the studies."""
+    code = ("import sys\n"
+            "from uamopt.cli.app import command\n"
+            "from uamopt.control.planner import check_planner\n"
+            "from uamopt import scenario\n"
+            "from uamopt.sim import Simulator\n"
+            "command(False); check_planner('lattice')\n"
+            "Simulator(scenario.default()).planner.plan\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('casadi', 'cvxpy', 'osqp', 'scipy', 'matplotlib') or m.startswith('uamopt.study')))\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]"
+
+
+def test_help_names_the_planners_and_a_wrong_one_is_listed() -> None:
+    res = _run("simulate", "--help")
+    assert res.returncode == 0 and "[ipopt|lattice|pso|none]" in res.stdout
+    res = _run("simulate", "--planner", "osqp", "--out", "/nonexistent/x")
+    assert res.returncode == 2
+    assert "unknown planner 'osqp'; known: ipopt, lattice, pso, none" in res.stderr

@@ -105,9 +105,22 @@ def names() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def _load(name: str) -> None:
+    """Import the module of backend ``name`` (``osqp-blocks``: ``osqp_blocks_.py``), or
+    every module when that one does not register it: a command that names its backend
+    does not pay for importing the other solvers (CasADi, OSQP's SciPy)."""
+    if name in _REGISTRY:
+        return
+    mod = name.replace("-", "_") + "_"
+    if mod in _MODULES:
+        import_module(f"uamopt.backends.{mod}")
+    if name not in _REGISTRY:
+        _load_all()
+
+
 def get(name: str, family: str | None = None) -> Backend:
     """The backend called ``name``; an unknown name is an error listing the known ones."""
-    _load_all()
+    _load(name)
     if name not in _REGISTRY:
         raise InputError(f"unknown solver {name!r}; known: {', '.join(sorted(_REGISTRY))}",
                          field="--solver")

@@ -337,13 +337,21 @@ def _choices(name: str) -> tuple[str, ...] | None:
     return None
 
 
-def _set_metavars(cmd: Any) -> None:
+#: options whose choices cost imports (``--planner``: every solver backend): their metavar
+#: is worked out only for a help text
+_COSTLY_CHOICES = frozenset({"planner", "loop"})
+
+
+def _set_metavars(cmd: Any, help_text: bool) -> None:
     """Sane metavars everywhere (``--out DIR``, ``--seed N``, ``--policy [gradient|qp]``):
-    typer would print the Python type (``<path>``, ``<int range>``, ``<str>``)."""
+    typer would print the Python type (``<path>``, ``<int range>``, ``<str>``). Without
+    ``help_text``, not those of :data:`_COSTLY_CHOICES` (only a help text shows them)."""
     for sub in getattr(cmd, "commands", {}).values():
-        _set_metavars(sub)
+        _set_metavars(sub, help_text)
     for prm in cmd.params:
         if getattr(prm, "is_flag", False) or prm.name is None:
+            continue
+        if not help_text and prm.name in _COSTLY_CHOICES:
             continue
         choices = _choices(prm.name)
         if choices:
@@ -353,11 +361,17 @@ def _set_metavars(cmd: Any) -> None:
 
 
 @functools.cache
-def command() -> Any:
-    """The click command behind the app, built once (typer builds it on every call)."""
+def command(help_text: bool = True) -> Any:
+    """The click command behind the app, built once (typer builds it on every call);
+    ``help_text=False`` for a command line that asks for no help (:func:`_set_metavars`)."""
     cmd = typer.main.get_command(app)
-    _set_metavars(cmd)
+    _set_metavars(cmd, help_text)
     return cmd
+
+
+def _asks_for_help(args: list[str]) -> bool:
+    """``--help`` anywhere, or no command at all (the app prints its help)."""
+    return "--help" in args or not [a for a in args if not a.startswith("-")]
 
 
 def _fail(message: str, code: int = EXIT_INPUT) -> NoReturn:
@@ -372,7 +386,9 @@ def main(argv: list[str] | None = None) -> None:
     # user chose one. (Library code leaves the backend to its caller.)
     os.environ.setdefault("MPLBACKEND", "Agg")
     try:
-        rv = command().main(args=argv, prog_name="uamopt", standalone_mode=False)
+        args = sys.argv[1:] if argv is None else list(argv)
+        rv = command(_asks_for_help(args)).main(args=args, prog_name="uamopt",
+                                                standalone_mode=False)
         sys.stdout.flush()  # a full or closed stdout is reported here, not at exit
     except InputError as exc:
         _fail(str(exc))

@@ -77,9 +77,16 @@ def planners() -> list[str]:
 
 
 def check_planner(name: str) -> None:
-    """InputError (field ``--planner``) unless ``name`` is a planner."""
-    known = planners()
-    if name not in known:
+    """InputError (field ``--planner``) unless ``name`` is a planner (only a wrong name
+    imports every backend, to list the planners)."""
+    if name == NO_PLANNER:
+        return
+    try:
+        ok = "p4" in backends.get(name).families
+    except InputError:
+        ok = False
+    if not ok:
+        known = planners()
         raise InputError(f"unknown planner {name!r}; known: {', '.join(known)}",
                          field="--planner")
 

@@ -50,7 +50,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from uamopt.errors import InputError
@@ -398,6 +397,8 @@ class P4Model:
         """The P4 NLP (CasADi SX), built once. The rounding ``floor(.+0.5)`` has zero
         derivative almost everywhere, so a gradient method sees the piecewise quadratic
         of the basin it starts in: IPOPT is a local solver here (lattice is exact)."""
+        import casadi as ca  # only the ipopt backend builds the NLP
+
         if self._nlp is None:
             x = ca.SX.sym("x", 2)
             (h_r, h_a), (xb, hb) = self.heights_m, self.bs
