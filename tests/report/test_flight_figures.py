@@ -36,3 +36,32 @@ def test_an_off_scale_peak_is_clipped_and_named() -> None:
     assert texts == ["off scale: peak 1e+06 (aircraft 1, t = 0.2 s)"]
     ax = figures.plot_field(t, np.ones((200, 3)), "y")  # nothing off scale: no note
     assert not [x for x in ax.texts if "off scale" in x.get_text()]
+
+
+def test_a_png_drawn_once_is_the_savefig_png(tmp_path: Path) -> None:
+    """figures.save draws a PNG once (savefig lays a constrained figure out in a walk of
+    its own): the bytes are savefig's, for a constrained and a tight layout."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def fig(layout):
+        f, axs = plt.subplots(1, 2, figsize=(6, 3), layout=layout)
+        for i, ax in enumerate(axs):
+            ax.plot(np.arange(50) ** (i + 1), label=f"line {i}")
+            ax.set(title=f"panel {i}", xlabel="t [s]")
+        f.legend(loc="outside right center" if layout else "upper right")
+        return f
+
+    for layout in ("constrained", None):
+        want = io.BytesIO()
+        f = fig(layout)
+        if layout is None:
+            f.tight_layout()
+        f.savefig(want, format="png", dpi=120)
+        plt.close(f)
+        path = figures.save(fig(layout), tmp_path / "x.png", dpi=120)
+        assert path.read_bytes() == want.getvalue()

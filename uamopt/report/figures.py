@@ -10,6 +10,7 @@ reproduction's :class:`~uamopt.study.reproduce.flights.Flight`).
 
 from __future__ import annotations
 
+import io
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from uamopt.fleet import SWITCHING
-from uamopt.io import atomic_savefig
+from uamopt.io import atomic_savefig, atomic_write_bytes
 
 __all__ = ["FIELD_PANELS", "FIELD_UNITS", "aircraft_colors", "aircraft_legend", "conflict_samples",
            "field_panel_values", "plot_field", "plot_fields", "plot_space_time", "plot_trajectories",
@@ -247,12 +248,40 @@ def plot_fields(flight: Any, weights: np.ndarray, axes: Any = None, *,
 
 
 def save(fig: Any, path: Path, dpi: int = 120) -> Path:
-    """Lay out ``fig``, write it to ``path`` atomically, close it; the path."""
+    """Lay out ``fig``, write it to ``path`` atomically, close it; the path.
+
+    A PNG on an Agg canvas is drawn once and its pixels written as ``savefig`` writes
+    them (the same bytes): ``savefig`` walks a figure with a layout engine twice, once to
+    lay it out and once to render it (about a tenth of a figure's time)."""
     import matplotlib.pyplot as plt
 
     if fig.get_layout_engine() is None:  # a constrained layout (outside legend) stays
         fig.tight_layout()
     try:
+        if Path(path).suffix == ".png" and _drawn_once_is_savefig(fig):
+            return atomic_write_bytes(path, _png_drawn_once(fig, dpi))
         return atomic_savefig(fig, path, dpi=dpi)
     finally:
         plt.close(fig)
+
+
+def _drawn_once_is_savefig(fig: Any) -> bool:
+    """An Agg canvas and the default ``savefig`` settings (colours from the figure, no
+    crop, not transparent): what ``savefig`` would change is then nothing."""
+    import matplotlib as mpl
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    rc = mpl.rcParams
+    return (isinstance(fig.canvas, FigureCanvasAgg) and rc["savefig.bbox"] is None
+            and not rc["savefig.transparent"]
+            and rc["savefig.facecolor"] == "auto" and rc["savefig.edgecolor"] == "auto")
+
+
+def _png_drawn_once(fig: Any, dpi: float) -> bytes:
+    import matplotlib.image as mimage
+
+    fig.set_dpi(dpi)  # the figure is closed after (save)
+    fig.canvas.draw()  # lays out (the layout engine) and renders in one walk
+    buf = io.BytesIO()
+    mimage.imsave(buf, fig.canvas.buffer_rgba(), format="png", origin="upper", dpi=fig.dpi)
+    return buf.getvalue()
