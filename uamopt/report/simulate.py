@@ -9,7 +9,9 @@ Files (each written atomically: temporary file in the same directory, then ``os.
   rate) plus the run's settings (results only), and ``rate_gain``: the mean rate
   against the same flight (same scenario, policy, switching, seed) with
   ``--planner none``, flown here too;
-* ``timings.json``: its wall-clock numbers (:func:`uamopt.io.split_timings`);
+* ``timings.json``: its wall-clock numbers (:func:`uamopt.io.split_timings`): the
+  flight, and where the rest of the command's time goes (the reference flight, writing
+  the tables, the metrics, the figures);
 * ``trajectories.png`` (Fig. 10 as a space-time plot per layer: x against t, conflicts
   and switches marked), ``velocity.png`` (Fig. 11 a, b), ``fields.png``
   (Fig. 12 a-f), ``data_rate.png`` (Fig. 9-like, with the pairing that explains where a
@@ -241,6 +243,7 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     from uamopt.sim import Simulator
 
     out = Path(out_dir)
+    t_start = time.perf_counter()
     sim = Simulator(scenario, policy=policy, planner=planner, switching=switching, seed=seed)
     t0 = time.perf_counter()
     n_steps = sim.n_steps
@@ -250,7 +253,9 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     wall = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)  # only once the flight ended well (SimulationError)
     files: list[Path] = []
+    phases: dict[str, float] = {}  # wall-clock seconds of the steps after the flight
 
+    t1 = time.perf_counter()
     table = _trajectory_table(log, field_weights(scenario))
     int_cols = {"aircraft", "layer", "sw_state", "target", "server"}
     exact = {"x_m", "h_m", "vx_mps", "vy_mps", "d_safe_m"}  # round-trip: conflicts recompute
@@ -261,17 +266,24 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
         json.dumps(time_stamped(e), default=_json_default) + "\n" for e in log.events)))
     files.append(atomic_write_text(out / "slots.jsonl", "".join(
         json.dumps(time_stamped(s), default=_json_default) + "\n" for s in log.slots)))
+    t2 = time.perf_counter()
+    phases["write_time_s"] = t2 - t1
 
     m = metrics_mod.summary(log, a_max=scenario.dynamics.a_max_mps2)
+    t3 = time.perf_counter()
+    phases["metrics_time_s"] = t3 - t2
     if planner != "none":
+        # the rate gain needs the same flight without goals: another flight, not the first
+        # one re-read (the goal field changes every trajectory)
         with progress_bar("the same flight without planner (rate gain)", n_steps + 1,
                           enabled=show) as bar:
             base = Simulator(scenario, policy=policy, planner="none", switching=switching,
                              seed=seed).run(bar.step)
         rate0 = metrics_mod.mean_rate(base)
         r0 = None if rate0 is None else float(mbps(rate0))
+        phases["reference_flight_time_s"] = time.perf_counter() - t3
     else:
-        r0 = m["mean_rate_mbps"]
+        r0 = m["mean_rate_mbps"]  # this flight is its own reference
     m["rate_gain"] = dict(mean_rate_mbps=m["mean_rate_mbps"], mean_rate_no_planner_mbps=r0,
                           relative=metrics_mod.rate_gain(m["mean_rate_mbps"], r0))
     sim_s = n_steps * log.dt_s
@@ -283,9 +295,15 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
                     qp_fallbacks=getattr(sim.policy, "n_fallbacks", None))
     m["conflict_rule"] = dict(c_vert_s=log.c_vert_s, vertical_min_m=log.vertical_min_m)
     title = f"{scenario.name}, {policy}, {planner}, switching {'on' if switching else 'off'}"
+    t4 = time.perf_counter()
     files.extend(_figures(log, scenario, out, title))
+    t5 = time.perf_counter()
+    phases["figures_time_s"] = t5 - t4
     if animate:
         files.append(_animation(log, scenario, out, progress=progress))
+        phases["animation_time_s"] = time.perf_counter() - t5
+    phases["total_time_s"] = time.perf_counter() - t_start
+    m["run"].update(phases)  # *_time_s: timings.json (split_timings)
     mpath, tpath = out / "metrics.json", out / "timings.json"
     m["files"] = [str(p) for p in [*files, mpath, tpath]]
     # Wall-clock numbers in their own file: metrics.json is the same bytes for the same
@@ -294,6 +312,21 @@ def write_simulation(scenario, out_dir: Path, *, policy: str = "gradient",
     atomic_write_text(tpath, json.dumps(timings, indent=2) + "\n")
     atomic_write_text(mpath, json.dumps(results, indent=2) + "\n")
     return m
+
+
+def _rate_line(m: dict[str, Any]) -> str:
+    """The mean rate, and the rate gain with the extra flight it took (its wall time)."""
+    rate, gain = m.get("mean_rate_mbps"), m.get("rate_gain", {})
+    ref_s = m["run"].get("reference_flight_time_s")
+    if rate is None:
+        return "mean data rate -: no aircraft served"
+    if ref_s is None:
+        return f"mean data rate {rate:.1f} Mb/s (planner none: no rate gain to measure)"
+    rel, r0 = gain.get("relative"), gain.get("mean_rate_no_planner_mbps")
+    against = "-" if rel is None else f"{rel:+.1%}"
+    base = "-" if r0 is None else f"{r0:.1f} Mb/s"
+    return (f"mean data rate {rate:.1f} Mb/s: {against} over the same flight with --planner "
+            f"none, {base}, flown too for it ({ref_s:.1f} s wall)")
 
 
 def summary_lines(m: dict[str, Any], out: Path) -> list[str]:
@@ -312,6 +345,7 @@ def summary_lines(m: dict[str, Any], out: Path) -> list[str]:
         f"IPR = 1 for t_dur >= {m['t_dur_ipr1_s']:.1f} s; planner failures "
         f"{m['planner_failures']}",
     ]
+    lines.append(_rate_line(m))
     files = [Path(f) for f in m.get("files", [])]
     figs = [f.name for f in files if f.suffix in (".png", ".gif")]
     tables = [f.name for f in files if f.suffix not in (".png", ".gif")]
