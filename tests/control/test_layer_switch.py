@@ -382,3 +382,35 @@ def test_departure_reach_covers_every_subset_leaving() -> None:
         for i in np.flatnonzero(stay)[:6]:  # and the hand-stepped reach agrees
             d_lo, d_hi, v_top = _reach_by_hand(sc, s2, int(i), K * sc.time.dt_s)
             assert d_lo >= lo[K, i] - 1e-6 and d_hi <= hi[K, i] + 1e-6 and v_top <= top[i] + 1e-9
+
+
+def test_member_reach_under_the_qp_policy_is_its_hard_limits() -> None:
+    """Under the QP policy the gradient model's reach does not hold (its attraction is
+    two-sided, it has no comfort filter): measured, 20 per layer, 9.3 s ahead, 80 % of the
+    QP's displacements inside it, worst 96 m out. The reach used for it (``|a_x| <= a_max``,
+    ``0 <= v_x <= v_max``) holds for every one."""
+    from uamopt.sim import Simulator
+
+    sc = Scenario.model_validate({
+        "time": {"duration_s": 16.0}, "airspace": {"x_max_m": 4000.0},
+        "layer_switching": {"enabled": False},
+        "aircraft": {"allow_start_in_conflict": True,
+                     "generator": {"placement": "uniform", "n_per_layer": 20, "seed": 0}}})
+    log = Simulator(sc, planner="none", seed=0, policy="qp").run()
+    K = 93
+    st = initial_state(sc, 0)
+    out = {}
+    for name in ("gradient", "qp"):
+        sw = LayerSwitcher(sc, cpf_policy=name)
+        worst = []
+        for k in range(0, log.n_samples - K, 10):
+            st.pos, st.vel = log.pos[k].copy(), log.vel[k].copy()
+            st.accel_prev = log.accel[k - 1].copy() if k else np.zeros_like(st.pos)
+            d_lo, d_hi, top = sw.member_reach(st, K)
+            moved = log.pos[k + K, :, 0] - log.pos[k, :, 0]
+            worst.append(np.maximum(d_lo[K] - moved, moved - d_hi[K]))
+            if name == "qp":
+                assert np.all(top == sc.dynamics.v_max_mps)
+        out[name] = np.concatenate(worst)
+    assert np.all(out["qp"] <= 1e-6)
+    assert np.mean(out["gradient"] > 1.0) > 0.1  # the gradient model would not do

@@ -40,7 +40,12 @@ State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
   layers with a free slot are candidates (the lower-density free one is chosen; none free:
   no request, a ``request_blocked`` event, the aircraft stays IDLE and may draw again next
   step); (2) when the back-off reaches 0, a taken slot defers the start exactly like a
-  competitor (window doubled, new back-off draw).
+  competitor (window doubled, new back-off draw). ``assignment`` also applies the
+  leader-departure rule (:meth:`LayerSwitcher.departure_blockers`): members whose
+  neighbours may leave in the same decision are judged at the reach they would then
+  have, and a slot free only while those neighbours stay is offered on that condition.
+  The reach is the gradient CPF's; under any other policy the hard limits
+  (:meth:`LayerSwitcher.member_reach`).
 * **Control plane**: every request is broadcast and seen by every aircraft. A request
   *competes* with another when both concern the same pair of adjacent layers (the same
   inter-layer corridor: ``{origin, target}`` equal) and they are within
@@ -123,8 +128,11 @@ def _pair_key(a: IntA, b: IntA) -> IntA:
 class LayerSwitcher:
     """Alg. 3 for the whole fleet. No state of its own except configuration."""
 
-    def __init__(self, scenario, enabled: bool = True) -> None:
+    def __init__(self, scenario, enabled: bool = True, cpf_policy: str = "gradient") -> None:
         self.sc = scenario
+        # the small-time-scale policy flying the layers: the reach of the arrival-gap rule
+        # is modelled for the gradient CPF; any other gets the hard limits (member_reach)
+        self.cpf_policy = cpf_policy
         self.cfg = scenario.layer_switching
         self.enabled = bool(enabled and self.cfg.enabled)
         self.heights = np.asarray(scenario.layers.heights_m, dtype=float)
@@ -383,13 +391,24 @@ class LayerSwitcher:
         monotone in k, so capping the speed at the envelope is exact; displacements by
         the zero-order hold (mean of the step's end speeds times dt). ``gone``: as in
         :meth:`speed_envelope`; the filter is lifted if the aircraft is repelled by any
-        neighbour it may have."""
+        neighbour it may have.
+
+        Under any policy but the gradient one (``cpf_policy``: ``qp``, or a custom
+        callable) the model above does not hold (the QP's attraction is two-sided, its
+        optimum couples the horizon, and it has no comfort filter), so the reach is what
+        the limits every policy obeys allow (``limit_acceleration``): ``|a_x| <= a_max``
+        from the first step (the QP's polyhedron lies inside that disc, and a step that
+        falls back to the gradient policy is within it) and ``0 <= v_x <= v_max``."""
         sc, dt = self.sc, self.dt
         v = st.vel[:, 0]
-        v_lo, v_hi = self.speed_envelope(st, gone)
         a_max = float(self.a_max)
+        if self.cpf_policy == "gradient":
+            v_lo, v_hi = self.speed_envelope(st, gone)
+            jerk = sc.cpf.jerk_max_mps3
+        else:
+            v_lo, v_hi = np.zeros(st.n), np.full(st.n, float(sc.dynamics.v_max_mps))
+            jerk = None
         a0 = np.clip(st.accel_prev[:, 0], -a_max, a_max)
-        jerk = sc.cpf.jerk_max_mps3
         ramp = np.arange(1, n_steps + 1)[:, None] * (np.inf if jerk is None else jerk * dt)
         ds = d_safe_of(v, sc)
         x = st.pos[:, 0]

@@ -112,7 +112,7 @@ class Simulator:
             check_policy(policy)
         self.planner = Planner(scenario, planner, planner_settings, seed=seed)
         self.reference_goals = scenario.planning.goal == "reference"
-        self.switcher = LayerSwitcher(scenario, enabled=switching)
+        self.switcher = LayerSwitcher(scenario, enabled=switching, cpf_policy=self.policy_name)
         self.dt = scenario.time.dt_s
         self.n_steps = scenario.time.n_steps
         self.log = SimLog.allocate(self.n_steps, self.state.n, self.dt,
