@@ -7,28 +7,35 @@ P4's objective depends on the decision only through ``J(x_r, x_a)``, and
 increasing in ``x_r``
 and strictly decreasing in ``x_a``, so its range is ``[J(lr, ha), J(hr, la)]``.
 
-Algorithm (vectorised: no Python loop over candidates, no 1-D searches):
+Algorithm (no 1-D searches; the work per slot does not grow with the range):
 
 1. If the feasible box is empty: INFEASIBLE (no solver call needed).
 2. Targets: every lattice value ``k xi`` in the range (objective 0). If there is
    none, the exact global minimisers of ``f`` over the range: ``f`` is piecewise
    quadratic in ``J`` with breakpoints ``J = (m + 1/2) xi / u``; each piece's
-   minimiser is ``xi sum_u u n_u / sum_u u^2`` clipped to the piece (all of them
-   enumerated in one array), so this is exact too. The range ends are box corners.
-3. Tie-break among the optimal points (documented, deterministic; docs/planning.md):
-   on each target's level curve, the point closest (Euclidean) to the continuation
-   point ``model.nominal`` (where the previous goals' references put the pair at the
-   due time; without previous goals, the coasting point) - the continuity rule. The
-   closest point is found for all targets at once by projecting onto the tangent line
-   of the level curve within the box until converged (two or three steps for a
-   metre-sized box: the curve's radius of curvature, ~ the pair's distance, dwarfs
-   it; :func:`closest_on_levels`), then put exactly on the level by
-   the closed form ``x_a(x_r)`` (:meth:`~uamopt.formulations.p4.P4Model.xa_on_level`).
-   A stationary RIS has one point per target (closed form).
-4. Between targets (several lattice values reachable, i.e. several phase
-   configurations on the optimal set): the highest capacity with the quantised phases
-   (interference included), capacities within ``tie_rtol`` (relative) tie, and among
-   those the closest to the continuation point. With one target no capacity is needed.
+   minimiser is ``xi sum_u u n_u / sum_u u^2`` clipped to the piece, so the minimum
+   is among the breakpoints, the range ends and those minimisers (exact). With
+   ``xi = 1 / c`` for an integer c (every resolution pi / k) the pieces repeat with
+   period ``xi`` in J: a table of one period's pieces and their minima
+   (:func:`_period_table`, once per panel size) names the few pieces that can hold
+   the minimum, and only their candidates are computed, by the enumeration's own
+   operations (:func:`_table_minimisers`); otherwise every piece is enumerated in one
+   array (:func:`_enumerated_minimisers`). The range ends are box corners.
+3. Tie-break among the optimal points (documented, deterministic; docs/planning.md;
+   :mod:`uamopt.backends.continuity`): on each target's level curve, the point
+   closest (Euclidean) to the continuation point ``model.nominal`` (where the
+   previous goals' references put the pair at the due time; without previous goals,
+   the coasting point) - the continuity rule. The closest point is found by
+   projecting onto the tangent line of the level curve within the box until converged
+   (two or three steps for a metre-sized box: the curve's radius of curvature, ~ the
+   pair's distance, dwarfs it), then put exactly on the level by the closed form
+   ``x_a(x_r)`` (:meth:`~uamopt.formulations.p4.P4Model.xa_on_level`). A stationary
+   RIS has one point per target (closed form).
+4. Between targets (several lattice values reachable, or two minimisers of ``f``
+   mirrored about a half-lattice value, i.e. several phase configurations on the
+   optimal set): the highest capacity with the quantised phases (interference
+   included), capacities within ``tie_rtol`` (relative) tie, and among those the
+   closest to the continuation point. With one target no capacity is needed.
 
 Status: OPTIMAL (the objective value is the global minimum: 0 on the lattice, or the
 exact minimum of ``f`` over the reachable range), or INFEASIBLE.
@@ -36,15 +43,26 @@ exact minimum of ``f`` over the reachable range), or INFEASIBLE.
 
 from __future__ import annotations
 
+import bisect
+import functools
 import math
 import time
 from typing import Any
 
 import numpy as np
 
+from uamopt.backends.continuity import (
+    FEW_TARGETS,
+    closest_few,
+    closest_on_levels,
+    closest_on_one_level,
+    pick_between,
+)
 from uamopt.backends.registry import Backend, known_settings, register
 from uamopt.io import mbps
 from uamopt.result import Result, Status
+
+_EPS = float(np.finfo(float).eps)
 
 DEFAULTS: dict[str, Any] = {
     "tie_rtol": 1e-3,  # capacities of different targets within this relative gap tie
@@ -53,8 +71,108 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
+@functools.lru_cache(maxsize=8)
+def _period_table(n: int) -> tuple[Any, ...]:
+    """The pieces of ``F(t) = sum_{u=1}^{n-1} (u t - n_u)^2``, ``n_u`` the integer nearest
+    to ``u t``, over one period ``t in [0, 1)`` (``F`` is 1-periodic: ``t + 1`` moves every
+    ``n_u`` by ``u``). Breakpoints: the distinct fractions ``(k + 1/2) / u``, sorted
+    (``fr``, also as a list for :mod:`bisect`), each with one of its ``(u, k)``; piece
+    ``g`` runs from ``fr[g]`` to ``fr[g + 1]`` (the last to ``1 + fr[0]``), with
+    ``A0[g] = sum_u u n_u`` and its minimum ``F_min[g]``. Read-only, cached per n."""
+    u = np.arange(1, n, dtype=np.int64)
+    uu = np.repeat(u, u)
+    kk = np.arange(uu.size) - np.repeat(np.cumsum(u) - u, u)
+    val = (kk + 0.5) / uu
+    order = np.lexsort((uu, val))  # by value, then the smallest u first
+    val, uu, kk = val[order], uu[order], kk[order]
+    # equal fractions are equal floats (one correctly rounded quotient of the same rational)
+    first = np.ones(val.size, dtype=bool)
+    first[1:] = val[1:] != val[:-1]
+    fr, rep_u, rep_k = val[first], uu[first], kk[first]
+    right = np.append(fr[1:], fr[0] + 1.0)
+    t_mid = 0.5 * (fr + right)  # far from every half-integer of u t: rint is exact
+    uf = u.astype(float)
+    nn = np.rint(t_mid[:, None] * uf)
+    s2 = float(uf @ uf)
+    a0 = nn @ uf
+    t_st = np.minimum(np.maximum(a0 / s2, fr), right)
+    f_min = np.einsum("ij,ij->i", t_st[:, None] * uf - nn, t_st[:, None] * uf - nn)
+    kh, iu = rep_k + 0.5, rep_u - 1  # (k + 1/2) and the weight's index of each fraction
+    for arr in (fr, kh, rep_u, iu, a0, f_min):
+        arr.flags.writeable = False
+    return fr, fr.tolist(), kh, rep_u.astype(float), iu, a0, f_min, s2
+
+
+def _table_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float] | None:
+    """:func:`exact_minimisers` from :func:`_period_table`, the same candidates bit for
+    bit, without a pass over the pieces; None where it does not apply.
+
+    It applies when the column weights are ``u c`` for an integer ``c = 1 / xi`` (the
+    model's ``_w_step``; every resolution pi / k) and neither range end is within
+    1e-9 (in ``t = c J``) of a breakpoint. Then, with ``t = c J``: a breakpoint's value
+    ``(m + 1/2) / w_u`` is the same float for every (u, m) of its fraction; piece p's
+    ``sum_u n_u w_u = c (A0 + P S2)`` (period P, ``S2 = sum u^2``) is an exact integer,
+    so the clipped minimiser is the enumeration's; and ``F`` is ``f n / xi^2``. Only the
+    two end pieces and the interior pieces whose ``F_min`` is within 1e-9 of the least
+    interior one (which is attained in the range, so the global minimum is at most
+    that) can hold a point within 1e-12 of the minimum: f is evaluated on those."""
+    c = model._w_step
+    if c is None:
+        return None
+    fr, fr_list, kh, ru, iu, a0, f_min, s2 = _period_table(model.n_columns)
+    n_g = len(fr_list)
+    ta, tb = a * c, b * c
+    pa, pb = math.floor(ta), math.floor(tb)
+    ga = pa * n_g + bisect.bisect_left(fr_list, ta - pa)  # first breakpoint above a
+    gb = pb * n_g + bisect.bisect_right(fr_list, tb - pb)  # first breakpoint above b
+    for t, g in ((ta, ga), (ta, ga - 1), (tb, gb), (tb, gb - 1)):
+        if abs(t - (g // n_g + fr_list[g % n_g])) <= 1e-9:
+            return None  # an end (nearly) on a breakpoint: which columns' count it is rounding
+    if gb - ga <= 1:  # one piece [a, b] or two around one breakpoint
+        ends = [ga - 1, gb - 1] if gb > ga else [ga - 1]
+        gi = np.array(ends + [g + 1 for g in ends])
+    else:
+        inner = np.arange(ga, gb - 1)  # the pieces between two breakpoints inside
+        fi = f_min[inner % n_g]
+        inner = inner[fi <= float(fi.min()) * (1.0 + 1e-9) + 1e-12]
+        gi = np.concatenate(([ga - 1], inner, [gb - 1], [ga], inner + 1, [gb]))
+    k = gi.size // 2  # pieces: gi[:k] their left breakpoints, gi[k:] their right ones
+    per, loc = np.divmod(gi, n_g)
+    cand = np.empty((3, k))
+    v = cand[:2].reshape(-1)  # the breakpoints, as the enumeration computes them
+    np.divide(kh[loc] + per * ru[loc], model._w_col[iu[loc], 0], out=v)
+    cand[0, 0], cand[1, -1] = a, b
+    a_j = a0[loc[:k]] + per[:k] * s2
+    a_j *= c  # sum_u n_u w_u of each piece, exact
+    a_j *= 1.0 / model._w2
+    np.minimum(np.maximum(a_j, cand[0], out=cand[2]), cand[1], out=cand[2])
+    cand = cand.ravel()
+    f = model.objective_of_j(cand)
+    fmin = float(f.min())
+    sel = cand[f <= fmin * (1 + 1e-12) + 1e-300]
+    return (np.unique(sel) if sel.size > 1 else sel), fmin
+
+
 def exact_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float]:
-    """Global minimisers of f(J) on [a, b] (exact, piecewise-quadratic enumeration)."""
+    """Global minimisers of f(J) on [a, b] (exact, piecewise-quadratic enumeration).
+
+    Candidates: the breakpoints, the range ends and each piece's clipped minimiser.
+    On piece p, ``f = (xi^2 / n) F`` with ``F(J) = W2 J^2 - 2 A_p J + B_p``,
+    ``A_p = sum_u n_u u / xi`` (the product the minimiser needs anyway) and
+    ``B_p = sum_u n_u^2`` (integers, exact), so every candidate's F costs a few
+    operations on P numbers instead of f's n - 1 columns each; f itself is evaluated
+    only on the candidates within F's round-off bound of the smallest F (a superset
+    of the candidates within 1e-12 of the minimum: the same selection).
+    :func:`_table_minimisers` gives the same without a pass over the pieces where it
+    applies (every resolution pi / k, no range end on a breakpoint)."""
+    fast = _table_minimisers(model, a, b)
+    if fast is not None:
+        return fast
+    return _enumerated_minimisers(model, a, b)
+
+
+def _enumerated_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float]:
+    """:func:`exact_minimisers` by enumerating every piece of [a, b]."""
     w = model._w_col[:, 0]  # u / xi for the columns u = 1..n-1 (u = 0 adds an exact 0)
     # breakpoints (m + 1/2) xi / u = (m + 1/2) / w inside [a, b], every column at once
     m_lo = np.ceil(w * a - 0.5)
@@ -70,119 +188,31 @@ def exact_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float]
         np.divide(mm + 0.5, np.repeat(w, cnt), out=inner)
         np.minimum(np.maximum(inner, a, out=inner), b, out=inner)
         inner.sort()
-    # each piece's minimiser, clipped to the piece (zero-length pieces are harmless)
+    # each piece's n_u and minimiser, clipped to the piece (zero-length pieces are harmless)
     lo_p, hi_p = pts[:-1], pts[1:]
-    nn = np.floor(np.multiply.outer(0.5 * (lo_p + hi_p), w) + 0.5)  # n_u on each piece
-    jstar = np.minimum(np.maximum(nn @ w * (1.0 / model._w2), lo_p), hi_p)
-    c = np.concatenate([pts, jstar])
+    nn = (0.5 * (lo_p + hi_p))[:, None] * w
+    nn += 0.5
+    np.floor(nn, out=nn)  # n_u on each piece
+    w2 = model._w2
+    a_p = nn @ w
+    cand = np.empty((3, nb + 1))  # each piece's two ends and its minimiser
+    cand[0], cand[1] = lo_p, hi_p
+    np.minimum(np.maximum(a_p * (1.0 / w2), lo_p, out=cand[2]), hi_p, out=cand[2])
+    b_p = np.einsum("ij,ij->i", nn, nn)
+    big = cand * w2
+    big -= 2.0 * a_p
+    big *= cand
+    big += b_p  # F of every candidate
+    f_lo = float(big.min())
+    # round-off of F: a few ulps of its largest term, and of A_p (n - 1 products)
+    m_abs = max(abs(a), abs(b))
+    err = 256.0 * _EPS * (w2 * m_abs * m_abs + 2.0 * m_abs * float(np.abs(a_p).max())
+                          + float(b_p.max()))
+    c = cand[big <= f_lo + 2.0 * err + 4e-12 * abs(f_lo)]
     f = model.objective_of_j(c)
     fmin = float(f.min())
     sel = c[f <= fmin * (1 + 1e-12) + 1e-300]
     return (np.unique(sel) if sel.size > 1 else sel), fmin
-
-
-def _j_and_grad(model: Any, r: np.ndarray, a: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(J, dJ/dx_r, dJ/dx_a) in closed form: d/dx (x / hypot(x, h)) = h^2 / hypot^3."""
-    h1, h2, sc = model._dh_bs, model._dh_ra, model.j_scale
-    d1, d2 = r - model._xb, a - r
-    q1, q2 = np.hypot(d1, h1), np.hypot(d2, h2)
-    j = (d1 / q1 - d2 / q2) * sc
-    ja = (-(h2 * h2) * sc) / (q2 * q2 * q2)
-    jr = ((h1 * h1) * sc) / (q1 * q1 * q1) - ja
-    return j, jr, ja
-
-
-def closest_on_levels(model: Any, targets: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                      point: np.ndarray, steps: int = 50, tol_m: float = 1e-7) -> np.ndarray:
-    """For each target J value, the point of ``{J = target}`` in the box ``[lo, hi]``
-    closest to ``point`` ([K, 2]; targets must lie in the box's J range).
-
-    Tangent-line projections, all targets at once, until no point moves by more than
-    ``tol_m`` [m] (at most ``steps``): the error shrinks by about (distance to the
-    curve) / (its radius of curvature) per step, so a metre-sized box needs two or
-    three and a 100 m box (the whole acceleration set over 5 s) a dozen."""
-    t = np.asarray(targets, dtype=float)
-    (lr, la), (hr, ha) = lo, hi
-    if hr <= lr:  # fixed RIS: one point per target, closed form
-        xa = np.clip(model.xa_on_level(np.full(t.size, lr), t), la, ha)
-        return np.column_stack([np.full(t.size, lr), xa])
-    r = np.full(t.size, min(max(point[0], lr), hr))
-    a = np.full(t.size, min(max(point[1], la), ha))
-    for it in range(steps):
-        # tangent line {J(p) + grad J (q - p) = t} through the foot q of the Newton step,
-        # direction d = (-J_a, J_r) (both > 0: the level curve rises); closest point to
-        # `point` on the line's segment inside the box
-        j, jr, ja = _j_and_grad(model, r, a)
-        g2 = jr * jr + ja * ja
-        e = (t - j) / g2
-        qr, qa = r + e * jr, a + e * ja
-        nrm = np.sqrt(g2)
-        dr, da = -ja / nrm, jr / nrm
-        lam = dr * (point[0] - qr) + da * (point[1] - qa)
-        l_lo = np.maximum((lr - qr) / dr, (la - qa) / da)
-        l_hi = np.minimum((hr - qr) / dr, (ha - qa) / da)
-        lam = np.minimum(np.maximum(lam, l_lo), np.maximum(l_hi, l_lo))
-        r_new = np.minimum(np.maximum(qr + lam * dr, lr), hr)
-        a_new = np.minimum(np.maximum(qa + lam * da, la), ha)
-        moved = float(np.max(np.abs(r_new - r) + np.abs(a_new - a)))
-        r, a = r_new, a_new
-        if it >= 1 and moved <= tol_m:  # converged (linearly, at the rate d / R)
-            break
-    # exactly on the level: x_a from the closed form; where that leaves the box the
-    # point is on an x_a edge, and x_r solves J(x_r, edge) = t (Newton, J_r > 0)
-    xa = model.xa_on_level(r, t)
-    xa = np.where(np.isfinite(xa), xa, a)
-    a = np.clip(xa, la, ha)
-    out = a != xa
-    if np.any(out):
-        for _ in range(3):
-            j, jr, _ja = _j_and_grad(model, r, a)
-            r = np.where(out, np.clip(r + (t - j) / jr, lr, hr), r)
-    return np.column_stack([r, a])
-
-
-def _closest_on_level_1(model: Any, t: float, lo: np.ndarray, hi: np.ndarray,
-                        point: np.ndarray, steps: int, tol_m: float) -> tuple[float, float]:
-    """:func:`closest_on_levels` for a single target in float arithmetic (the same
-    operations; a NumPy call on one element costs ~50 times a float operation)."""
-    lr, la, hr, ha = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
-    h1, h2, sc, xb = model._dh_bs, model._dh_ra, model.j_scale, model._xb
-    px, pa = float(point[0]), float(point[1])
-
-    def jg(r: float, a: float) -> tuple[float, float, float]:
-        d1, d2 = r - xb, a - r
-        q1, q2 = math.hypot(d1, h1), math.hypot(d2, h2)
-        ja = -(h2 * h2) * sc / (q2 * q2 * q2)
-        return (d1 / q1 - d2 / q2) * sc, (h1 * h1) * sc / (q1 * q1 * q1) - ja, ja
-
-    r, a = min(max(px, lr), hr), min(max(pa, la), ha)
-    for it in range(steps):
-        j, jr, ja = jg(r, a)
-        g2 = jr * jr + ja * ja
-        e = (t - j) / g2
-        qr, qa = r + e * jr, a + e * ja
-        nrm = math.sqrt(g2)
-        dr, da = -ja / nrm, jr / nrm
-        lam = dr * (px - qr) + da * (pa - qa)
-        l_lo = max((lr - qr) / dr, (la - qa) / da)
-        l_hi = max(min((hr - qr) / dr, (ha - qa) / da), l_lo)
-        lam = min(max(lam, l_lo), l_hi)
-        r_new = min(max(qr + lam * dr, lr), hr)
-        a_new = min(max(qa + lam * da, la), ha)
-        moved = abs(r_new - r) + abs(a_new - a)
-        r, a = r_new, a_new
-        if it >= 1 and moved <= tol_m:
-            break
-    xa = model.xa_on_level(r, t)
-    if not math.isfinite(xa):
-        xa = a
-    a = min(max(xa, la), ha)
-    if a != xa:  # on an x_a edge: x_r from J(x_r, edge) = t
-        for _ in range(3):
-            j, jr, _ja = jg(r, a)
-            r = min(max(r + (t - j) / jr, lr), hr)
-    return r, a
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
@@ -215,7 +245,7 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
         elif t1 <= j_min:
             x = np.array([lr, ha])
         else:
-            x = np.array(_closest_on_level_1(model, t1, lo, hi, c, int(s["max_steps"]),
+            x = np.array(closest_on_one_level(model, t1, lo, hi, c, int(s["max_steps"]),
                                              float(s["tol_m"])))
         res = Result(x=x, fun=0.0, status=Status.OPTIMAL, nit=0,
                      solve_time_s=time.perf_counter() - t0, backend="lattice", settings=s,
@@ -229,21 +259,20 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     X = np.empty((targets.size, 2))
     X[top] = (hi[0], lo[1])
     X[bottom] = (lo[0], hi[1])
-    if inner.sum() == 1:
-        X[inner] = _closest_on_level_1(model, float(targets[inner][0]), lo, hi, c,
+    n_inner = int(inner.sum())
+    if n_inner == 1:
+        X[inner] = closest_on_one_level(model, float(targets[inner][0]), lo, hi, c,
                                        int(s["max_steps"]), float(s["tol_m"]))
-    elif inner.any():
-        X[inner] = closest_on_levels(model, targets[inner], lo, hi, c, int(s["max_steps"]),
-                                     float(s["tol_m"]))
+    elif n_inner:
+        closest = closest_few if n_inner <= FEW_TARGETS else closest_on_levels
+        X[inner] = closest(model, targets[inner], lo, hi, c, int(s["max_steps"]),
+                           float(s["tol_m"]))
     extras: dict[str, Any] = {"certificate": cert, "J_range": (j_min, j_max),
                               "targets_J": targets.tolist(), "n_candidates": int(len(X))}
     pick = 0
     if len(X) > 1:
-        cap = model.capacity_batch(X)
-        best = cap.max()
-        tie = np.flatnonzero(cap >= best - abs(best) * float(s["tie_rtol"]))
-        pick = int(tie[np.argmin(np.hypot(X[tie, 0] - c[0], X[tie, 1] - c[1]))])
-        extras["capacity_mbps"] = float(mbps(cap[pick]))
+        pick, cap = pick_between(model, X, c, float(s["tie_rtol"]))
+        extras["capacity_mbps"] = float(mbps(cap))
     x = X[pick].copy()
     extras["J_target"] = float(targets[pick])
     res = Result(x=x, fun=0.0, status=Status.OPTIMAL, nit=0,

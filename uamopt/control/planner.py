@@ -223,7 +223,7 @@ def continuity_point(model: Any, x: Any, tie_rtol: float = 1e-3) -> FloatA:
     quantised phases (within ``tie_rtol``, relative), then the closest. The objective
     value is the backend's: only *which* of its equally good points is taken changes.
     """
-    from uamopt.backends.lattice_ import closest_on_levels
+    from uamopt.backends.continuity import FEW_TARGETS, closest_few, closest_on_levels, pick_between
 
     x = np.asarray(x, dtype=float).reshape(2)
     lo, hi = model.feasible_box()
@@ -243,13 +243,11 @@ def continuity_point(model: Any, x: Any, tie_rtol: float = 1e-3) -> FloatA:
     X = np.empty((targets.size, 2))
     X[top] = (hi[0], lo[1])  # the range ends are the box corners
     X[bottom] = (lo[0], hi[1])
-    if inner.any():
-        X[inner] = closest_on_levels(model, targets[inner], lo, hi, c)
-    pick = 0
-    if len(X) > 1:
-        cap = model.capacity_batch(X)
-        tie = np.flatnonzero(cap >= cap.max() - abs(cap.max()) * tie_rtol)
-        pick = int(tie[np.argmin(np.hypot(X[tie, 0] - c[0], X[tie, 1] - c[1]))])
+    n_inner = int(inner.sum())
+    if n_inner:
+        closest = closest_few if n_inner <= FEW_TARGETS else closest_on_levels
+        X[inner] = closest(model, targets[inner], lo, hi, c)
+    pick = pick_between(model, X, c, tie_rtol)[0] if len(X) > 1 else 0
     return X[pick].copy()
 
 

@@ -204,6 +204,11 @@ class P4Model:
         # exact 0), xi^2 / n, and the fixed height offsets of the two cosines.
         self._w_col = np.ascontiguousarray((self._u / self.xi)[1:, None])
         self._w2 = float(np.sum(self._w_col ** 2))  # sum_u (u/xi)^2 (lattice's piece minimiser)
+        # c when the weights are exactly c u for an integer c (xi = 1/c, every resolution
+        # pi / k): the lattice backend's sums over them are then exact integers
+        step = float(self._w_col[0, 0]) if self.n_columns > 1 else math.nan
+        self._w_step = (step if step == round(step)
+                        and np.array_equal(self._w_col[:, 0], step * self._u[1:]) else None)
         self._f_scale = self.xi * self.xi / self.n_columns
         self._f_weights = np.full(self.n_columns - 1, self._f_scale)  # sum as one matvec
         self._xb, self._dh_bs = float(self.bs[0]), float(h_r - self.bs[1])

@@ -1,0 +1,250 @@
+"""The continuity tie-break of P4 (docs/planning.md): among a slot's optimal points,
+on each optimal level of J the point closest to the continuation point, and between
+levels the highest capacity with the quantised phases, then the closest.
+
+Used by the ``lattice`` backend on its certified targets and by the planner
+(:func:`uamopt.control.planner.continuity_point`) on any backend's solution. Every
+function here returns what the vectorised definition returns, bit for bit or the same
+choice: :func:`closest_few` and :func:`screen_capacities` are the fast forms for the
+few targets a slot has (two or three; a NumPy call costs about 50 float operations).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def _j_and_grad(model: Any, r: np.ndarray, a: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(J, dJ/dx_r, dJ/dx_a) in closed form: d/dx (x / hypot(x, h)) = h^2 / hypot^3."""
+    h1, h2, sc = model._dh_bs, model._dh_ra, model.j_scale
+    d1, d2 = r - model._xb, a - r
+    q1, q2 = np.hypot(d1, h1), np.hypot(d2, h2)
+    j = (d1 / q1 - d2 / q2) * sc
+    ja = (-(h2 * h2) * sc) / (q2 * q2 * q2)
+    jr = ((h1 * h1) * sc) / (q1 * q1 * q1) - ja
+    return j, jr, ja
+
+
+def closest_on_levels(model: Any, targets: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                      point: np.ndarray, steps: int = 50, tol_m: float = 1e-7) -> np.ndarray:
+    """For each target J value, the point of ``{J = target}`` in the box ``[lo, hi]``
+    closest to ``point`` ([K, 2]; targets must lie in the box's J range).
+
+    Tangent-line projections, all targets at once, until no point moves by more than
+    ``tol_m`` [m] (at most ``steps``): the error shrinks by about (distance to the
+    curve) / (its radius of curvature) per step, so a metre-sized box needs two or
+    three and a 100 m box (the whole acceleration set over 5 s) a dozen."""
+    t = np.asarray(targets, dtype=float)
+    (lr, la), (hr, ha) = lo, hi
+    if hr <= lr:  # fixed RIS: one point per target, closed form
+        xa = np.clip(model.xa_on_level(np.full(t.size, lr), t), la, ha)
+        return np.column_stack([np.full(t.size, lr), xa])
+    r = np.full(t.size, min(max(point[0], lr), hr))
+    a = np.full(t.size, min(max(point[1], la), ha))
+    for it in range(steps):
+        # tangent line {J(p) + grad J (q - p) = t} through the foot q of the Newton step,
+        # direction d = (-J_a, J_r) (both > 0: the level curve rises); closest point to
+        # `point` on the line's segment inside the box
+        j, jr, ja = _j_and_grad(model, r, a)
+        g2 = jr * jr + ja * ja
+        e = (t - j) / g2
+        qr, qa = r + e * jr, a + e * ja
+        nrm = np.sqrt(g2)
+        dr, da = -ja / nrm, jr / nrm
+        lam = dr * (point[0] - qr) + da * (point[1] - qa)
+        l_lo = np.maximum((lr - qr) / dr, (la - qa) / da)
+        l_hi = np.minimum((hr - qr) / dr, (ha - qa) / da)
+        lam = np.minimum(np.maximum(lam, l_lo), np.maximum(l_hi, l_lo))
+        r_new = np.minimum(np.maximum(qr + lam * dr, lr), hr)
+        a_new = np.minimum(np.maximum(qa + lam * da, la), ha)
+        moved = float(np.max(np.abs(r_new - r) + np.abs(a_new - a)))
+        r, a = r_new, a_new
+        if it >= 1 and moved <= tol_m:  # converged (linearly, at the rate d / R)
+            break
+    # exactly on the level: x_a from the closed form; where that leaves the box the
+    # point is on an x_a edge, and x_r solves J(x_r, edge) = t (Newton, J_r > 0)
+    xa = model.xa_on_level(r, t)
+    xa = np.where(np.isfinite(xa), xa, a)
+    a = np.clip(xa, la, ha)
+    out = a != xa
+    if np.any(out):
+        for _ in range(3):
+            j, jr, _ja = _j_and_grad(model, r, a)
+            r = np.where(out, np.clip(r + (t - j) / jr, lr, hr), r)
+    return np.column_stack([r, a])
+
+
+def _project(model: Any, ts: list[float], lo: np.ndarray, hi: np.ndarray, point: np.ndarray,
+             steps: int, tol_m: float, hyp: Any) -> list[tuple[float, float]]:
+    """:func:`closest_on_levels`' operations in float arithmetic, the targets ``ts``
+    stepped together (its stop rule: the largest move over all of them), with the
+    hypotenuse ``hyp``: ``np.hypot`` (the C library's, which the array version calls)
+    gives its values bit for bit; ``math.sqrt``, ``min`` and ``max`` are IEEE-exact as
+    NumPy's are. The box must not be degenerate in x_r (a fixed RIS: the closed form)."""
+    lr, la, hr, ha = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    h1, h2, sc, xb = model._dh_bs, model._dh_ra, model.j_scale, model._xb
+    c1, c2 = (h1 * h1) * sc, -(h2 * h2) * sc
+    px, pa = float(point[0]), float(point[1])
+    k = len(ts)
+    rs = [min(max(px, lr), hr)] * k
+    avs = [min(max(pa, la), ha)] * k
+    for it in range(steps):
+        moved = 0.0
+        for i in range(k):
+            r, a, t = rs[i], avs[i], ts[i]
+            d1, d2 = r - xb, a - r
+            q1, q2 = float(hyp(d1, h1)), float(hyp(d2, h2))
+            j = (d1 / q1 - d2 / q2) * sc
+            ja = c2 / (q2 * q2 * q2)
+            jr = c1 / (q1 * q1 * q1) - ja
+            g2 = jr * jr + ja * ja
+            e = (t - j) / g2
+            qr, qa = r + e * jr, a + e * ja
+            nrm = math.sqrt(g2)
+            dr, da = -ja / nrm, jr / nrm
+            lam = dr * (px - qr) + da * (pa - qa)
+            l_lo = max((lr - qr) / dr, (la - qa) / da)
+            l_hi = max(min((hr - qr) / dr, (ha - qa) / da), l_lo)
+            lam = min(max(lam, l_lo), l_hi)
+            rn = min(max(qr + lam * dr, lr), hr)
+            an = min(max(qa + lam * da, la), ha)
+            mv = abs(rn - r) + abs(an - a)
+            if not mv <= moved:  # the largest move; a NaN stops nothing (np.max's rule)
+                moved = mv if mv == mv else math.inf
+            rs[i], avs[i] = rn, an
+        if it >= 1 and moved <= tol_m:
+            break
+    out = []
+    for r, a, t in zip(rs, avs, ts):  # exactly on the level, as closest_on_levels ends
+        xa = model.xa_on_level(r, t)  # its float path equals the array path bit for bit
+        if not math.isfinite(xa):
+            xa = a
+        a = min(max(xa, la), ha)
+        if a != xa:  # on an x_a edge: x_r from J(x_r, edge) = t (Newton, J_r > 0)
+            for _ in range(3):
+                d1, d2 = r - xb, a - r
+                q1, q2 = float(hyp(d1, h1)), float(hyp(d2, h2))
+                j = (d1 / q1 - d2 / q2) * sc
+                jr = c1 / (q1 * q1 * q1) - c2 / (q2 * q2 * q2)
+                r = min(max(r + (t - j) / jr, lr), hr)
+        out.append((r, a))
+    return out
+
+
+def closest_on_one_level(model: Any, t: float, lo: np.ndarray, hi: np.ndarray,
+                         point: np.ndarray, steps: int, tol_m: float) -> tuple[float, float]:
+    """The ``lattice`` backend's point for a single target: :func:`closest_on_levels`'
+    operations with ``math.hypot`` (which can differ from the C library's in the last
+    bit; kept so that recorded flights stay the same)."""
+    return _project(model, [float(t)], lo, hi, point, steps, tol_m, math.hypot)[0]
+
+
+#: up to this many targets :func:`closest_few` beats :func:`closest_on_levels` (a NumPy
+#: call costs about as much as 50 float operations; an iteration is ~55 calls)
+FEW_TARGETS = 8
+
+
+def closest_few(model: Any, targets: Any, lo: np.ndarray, hi: np.ndarray, point: np.ndarray,
+                steps: int = 50, tol_m: float = 1e-7) -> np.ndarray:
+    """:func:`closest_on_levels` for a few targets, bit for bit, in float arithmetic."""
+    ts = [float(v) for v in np.asarray(targets, dtype=float).ravel()]
+    if float(hi[0]) <= float(lo[0]):  # fixed RIS: the closed form
+        return closest_on_levels(model, np.array(ts), lo, hi, point, steps, tol_m)
+    return np.array(_project(model, ts, lo, hi, point, steps, tol_m, np.hypot)).reshape(-1, 2)
+
+
+def _uniform_levels(resolution_rad: float) -> bool:
+    """Whether 2 pi / resolution is a whole number of levels (the paper's resolutions):
+    then the rounded phase of column u is the nearest multiple of the resolution."""
+    q = 2.0 * math.pi / resolution_rad
+    return abs(q - round(q)) < 1e-9 * max(1.0, q)
+
+
+def screen_capacities(model: Any, X: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Capacities [bit/s] of the rows of X as :meth:`~uamopt.formulations.p4.P4Model.
+    capacity_batch` defines them (rounded phases, interference), with a bound on their
+    difference from it; None where this shortcut does not apply.
+
+    The same link budget in a few array operations on the K rows: with uniform levels
+    the rounded phase of column u is the multiple of the resolution nearest to
+    ``-psi u``, and ``psi u / Delta = u J / xi`` (the P4 objective's column terms), so
+    the RIS sum is ``sum_u exp(j Delta (t_u - rint(t_u)))`` with ``t_u = u J / xi``: no
+    levels, no complex columns; the path losses are exponentials of one product of the
+    log-distances. None (the caller uses ``capacity_batch``) for non-uniform levels or a
+    column within 1e-9 of a rounding tie, where the quantiser's own round-off decides.
+    The bound covers both computations' round-off (about 1e-14 relative) many times."""
+    res = float(model.resolution_rad)
+    if not _uniform_levels(res):
+        return None
+    p = model.params
+    (h_r, h_a), (xb, hb) = model.heights_m, model.bs
+    inter = model.interferer
+    # distances: BS -> RIS, RIS -> aircraft, BS -> aircraft (, interferer -> aircraft, -> RIS)
+    nd = 3 if inter is None else 5
+    px, ph = (0.0, 0.0) if inter is None else (float(v) for v in inter.position)
+    dx = np.asarray(X, dtype=float) @ _DX_ROWS[:, :nd]
+    dx -= (xb, 0.0, xb, px, px)[:nd]
+    q = np.hypot(dx, (h_r - hb, h_a - h_r, h_a - hb, h_a - ph, h_r - ph)[:nd])
+    cs = dx[:, :2] / q[:, :2]
+    t = model._w_col * ((cs[:, 0] - cs[:, 1]) * model.j_scale)  # u J / xi, u = 1..n-1
+    t -= np.rint(t)
+    if not np.abs(t).max() < 0.5 - 1e-9:  # a (near) tie: the quantiser decides
+        return None
+    t *= res
+    ris = 1.0 + np.cos(t).sum(axis=0) + 1j * np.sin(t).sum(axis=0)  # per unit magnitude
+    a1, a2, ad = p.alpha_bs_ris, p.alpha_ris_ac, p.alpha_bs_direct
+    # |a| / beta, h_BS,k / (sqrt(beta) factor) (, beta / d_Ik^a / beta, its RIS part / (L beta^2))
+    ex = ((-a1 / 2, 0.0, 0.0, 0.0), (-a2 / 2, 0.0, 0.0, -a2), (0.0, -ad / 2, 0.0, 0.0),
+          (0.0, 0.0, -a2, 0.0), (0.0, 0.0, 0.0, -a2))
+    g = np.exp(np.log(np.maximum(q, p.min_distance_m)) @ np.array(ex[:nd]))
+    beta = p.beta
+    n = p.n_columns
+    amp = (n * beta) * g[:, 0]
+    h = ris * amp
+    h += (math.sqrt(beta) * p.direct_amplitude_factor) * g[:, 1]
+    h2 = np.abs(h)
+    h2 *= h2
+    noise = p.noise_power_w
+    if inter is not None:
+        noise = noise + (inter.power_w * beta) * (g[:, 2] + (p.n_elements * beta) * g[:, 3])
+    cap = np.log1p(h2 * (p.tx_power_w / noise)) * (p.bandwidth_hz / math.log(2.0))
+    # |h| to ~1e-13 n^2 |a| absolute (n exponentials of phases good to ~1e-14, J to a few
+    # ulps), the path losses to ~1e-14 relative (exp of a log); the capacity's relative
+    # error is at most the signal's (d log(1+s) / log(1+s) <= ds / s)
+    err = cap * (8e-13 * n * amp / np.sqrt(h2) + 1e-12)
+    return cap, err
+
+
+#: dx of the link budget's five distances from (x_r, x_a) rows (offsets subtracted after)
+_DX_ROWS = np.array([[1.0, -1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 1.0, 1.0, 0.0]])
+_DX_ROWS.flags.writeable = False
+
+
+def pick_between(model: Any, X: np.ndarray, point: np.ndarray, tie_rtol: float = 1e-3
+                 ) -> tuple[int, float]:
+    """The rule between several optimal targets' points X [K, 2] (docs/planning.md):
+    the highest capacity with the quantised phases (interference included), capacities
+    within ``tie_rtol`` (relative) tie, among those the closest to ``point``. Returns
+    (row, its capacity [bit/s]).
+
+    The capacities come from :func:`screen_capacities` when its bound decides every
+    row's side of the tie threshold, else from ``capacity_batch`` itself: the same
+    choice either way."""
+    scr = screen_capacities(model, X)
+    cap = None
+    if scr is not None:
+        cap, err = scr
+        best = float(cap.max())
+        if float(np.abs(cap - (best - abs(best) * tie_rtol)).min()) <= 3.0 * float(err.max()):
+            cap = None  # a row within round-off of the threshold: the exact capacities
+    if cap is None:
+        cap = model.capacity_batch(X)
+    best = cap.max()
+    dist = np.hypot(X[:, 0] - point[0], X[:, 1] - point[1])
+    dist[~(cap >= best - abs(best) * tie_rtol)] = np.inf  # only the tie competes on distance
+    pick = int(np.argmin(dist))
+    return pick, float(cap[pick])
