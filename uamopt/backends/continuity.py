@@ -169,59 +169,58 @@ def screen_capacities(model: Any, X: np.ndarray) -> tuple[np.ndarray, np.ndarray
     capacity_batch` defines them (rounded phases, interference), with a bound on their
     difference from it; None where this shortcut does not apply.
 
-    The same link budget in a few array operations on the K rows: with uniform levels
-    the rounded phase of column u is the multiple of the resolution nearest to
-    ``-psi u``, and ``psi u / Delta = u J / xi`` (the P4 objective's column terms), so
-    the RIS sum is ``sum_u exp(j Delta (t_u - rint(t_u)))`` with ``t_u = u J / xi``: no
-    levels, no complex columns; the path losses are exponentials of one product of the
-    log-distances. None (the caller uses ``capacity_batch``) for non-uniform levels or a
-    column within 1e-9 of a rounding tie, where the quantiser's own round-off decides.
-    The bound covers both computations' round-off (about 1e-14 relative) many times."""
+    The same link budget for the K rows (a slot's optimal targets, two or three): with
+    uniform levels the rounded phase of column u is the multiple of the resolution
+    nearest to ``-psi u``, and ``psi u / Delta = u J / xi`` (the P4 objective's column
+    terms), so the RIS sum is ``sum_u exp(j Delta (t_u - rint(t_u)))``, ``t_u = u J / xi``:
+    one array operation over the columns of all rows, no levels, no complex columns;
+    the distances and path losses per row in float arithmetic. None (the caller uses
+    ``capacity_batch``) for non-uniform levels or a column within 1e-9 of a rounding
+    tie, where the quantiser's own round-off decides. The bound covers both
+    computations' round-off (about 1e-14 relative) many times over."""
     res = float(model.resolution_rad)
     if not _uniform_levels(res):
         return None
     p = model.params
-    (h_r, h_a), (xb, hb) = model.heights_m, model.bs
+    (h_r, h_a), (xb, hb) = (float(v) for v in model.heights_m), (float(v) for v in model.bs)
     inter = model.interferer
-    # distances: BS -> RIS, RIS -> aircraft, BS -> aircraft (, interferer -> aircraft, -> RIS)
-    nd = 3 if inter is None else 5
-    px, ph = (0.0, 0.0) if inter is None else (float(v) for v in inter.position)
-    dx = np.asarray(X, dtype=float) @ _DX_ROWS[:, :nd]
-    dx -= (xb, 0.0, xb, px, px)[:nd]
-    q = np.hypot(dx, (h_r - hb, h_a - h_r, h_a - hb, h_a - ph, h_r - ph)[:nd])
-    cs = dx[:, :2] / q[:, :2]
-    t = model._w_col * ((cs[:, 0] - cs[:, 1]) * model.j_scale)  # u J / xi, u = 1..n-1
+    hyp, sc = math.hypot, model.j_scale
+    rows = np.asarray(X, dtype=float).tolist()
+    geo, js = [], []
+    for xr, xa in rows:  # distances BS -> RIS, RIS -> aircraft, BS -> aircraft
+        q1, q2, q3 = hyp(xr - xb, h_r - hb), hyp(xa - xr, h_a - h_r), hyp(xa - xb, h_a - hb)
+        js.append(((xr - xb) / q1 - (xa - xr) / q2) * sc)
+        geo.append((q1, q2, q3, xr, xa))
+    t = model._w_col * np.array(js)  # u J / xi, u = 1..n-1 (u = 0 adds exp(0) = 1)
     t -= np.rint(t)
     if not np.abs(t).max() < 0.5 - 1e-9:  # a (near) tie: the quantiser decides
         return None
     t *= res
-    ris = 1.0 + np.cos(t).sum(axis=0) + 1j * np.sin(t).sum(axis=0)  # per unit magnitude
+    s_re, s_im = np.cos(t).sum(axis=0).tolist(), np.sin(t).sum(axis=0).tolist()
+    beta, dmin, n = p.beta, p.min_distance_m, p.n_columns
     a1, a2, ad = p.alpha_bs_ris, p.alpha_ris_ac, p.alpha_bs_direct
-    # |a| / beta, h_BS,k / (sqrt(beta) factor) (, beta / d_Ik^a / beta, its RIS part / (L beta^2))
-    ex = ((-a1 / 2, 0.0, 0.0, 0.0), (-a2 / 2, 0.0, 0.0, -a2), (0.0, -ad / 2, 0.0, 0.0),
-          (0.0, 0.0, -a2, 0.0), (0.0, 0.0, 0.0, -a2))
-    g = np.exp(np.log(np.maximum(q, p.min_distance_m)) @ np.array(ex[:nd]))
-    beta = p.beta
-    n = p.n_columns
-    amp = (n * beta) * g[:, 0]
-    h = ris * amp
-    h += (math.sqrt(beta) * p.direct_amplitude_factor) * g[:, 1]
-    h2 = np.abs(h)
-    h2 *= h2
-    noise = p.noise_power_w
-    if inter is not None:
-        noise = noise + (inter.power_w * beta) * (g[:, 2] + (p.n_elements * beta) * g[:, 3])
-    cap = np.log1p(h2 * (p.tx_power_w / noise)) * (p.bandwidth_hz / math.log(2.0))
-    # |h| to ~1e-13 n^2 |a| absolute (n exponentials of phases good to ~1e-14, J to a few
-    # ulps), the path losses to ~1e-14 relative (exp of a log); the capacity's relative
-    # error is at most the signal's (d log(1+s) / log(1+s) <= ds / s)
-    err = cap * (8e-13 * n * amp / np.sqrt(h2) + 1e-12)
-    return cap, err
-
-
-#: dx of the link budget's five distances from (x_r, x_a) rows (offsets subtracted after)
-_DX_ROWS = np.array([[1.0, -1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 1.0, 1.0, 0.0]])
-_DX_ROWS.flags.writeable = False
+    direct = math.sqrt(beta) * p.direct_amplitude_factor
+    noise0, power, scale = p.noise_power_w, p.tx_power_w, p.bandwidth_hz / math.log(2.0)
+    caps, errs = [], []
+    for (q1, q2, q3, xr, xa), re, im in zip(geo, s_re, s_im):
+        d2 = max(q2, dmin)
+        amp = n * beta / math.sqrt(max(q1, dmin) ** a1 * d2 ** a2)  # n |a|
+        h_re = direct / math.sqrt(max(q3, dmin) ** ad) + amp * (1.0 + re)
+        h_im = amp * im
+        h2 = h_re * h_re + h_im * h_im
+        noise = noise0
+        if inter is not None:  # direct + non-coherent RIS interference
+            ix, ih = (float(v) for v in inter.position)
+            d_ik, d_ii = max(hyp(xa - ix, h_a - ih), dmin), max(hyp(xr - ix, h_r - ih), dmin)
+            noise += inter.power_w * (beta / d_ik ** a2
+                                      + p.n_elements * beta / d_ii ** a2 * beta / d2 ** a2)
+        cap = math.log1p(h2 * power / noise) * scale
+        caps.append(cap)
+        # |h| to ~1e-13 n^2 |a| absolute (n exponentials of phases good to ~1e-14, J to a
+        # few ulps), the rest to ~1e-15 relative; the capacity's relative error is at
+        # most the signal's (d log(1+s) / log(1+s) <= ds / s)
+        errs.append(cap * (8e-13 * n * amp / math.sqrt(h2) + 1e-12))
+    return np.array(caps), np.array(errs)
 
 
 def pick_between(model: Any, X: np.ndarray, point: np.ndarray, tie_rtol: float = 1e-3
@@ -233,18 +232,25 @@ def pick_between(model: Any, X: np.ndarray, point: np.ndarray, tie_rtol: float =
 
     The capacities come from :func:`screen_capacities` when its bound decides every
     row's side of the tie threshold, else from ``capacity_batch`` itself: the same
-    choice either way."""
+    choice either way (the rule in float arithmetic: NumPy's max, comparisons and
+    hypot on the same numbers; the first of equal distances)."""
     scr = screen_capacities(model, X)
     cap = None
     if scr is not None:
-        cap, err = scr
-        best = float(cap.max())
-        if float(np.abs(cap - (best - abs(best) * tie_rtol)).min()) <= 3.0 * float(err.max()):
+        cap = scr[0].tolist()
+        best = max(cap)
+        thr = best - abs(best) * tie_rtol
+        if min(abs(ci - thr) for ci in cap) <= 3.0 * float(scr[1].max()):
             cap = None  # a row within round-off of the threshold: the exact capacities
     if cap is None:
-        cap = model.capacity_batch(X)
-    best = cap.max()
-    dist = np.hypot(X[:, 0] - point[0], X[:, 1] - point[1])
-    dist[~(cap >= best - abs(best) * tie_rtol)] = np.inf  # only the tie competes on distance
-    pick = int(np.argmin(dist))
-    return pick, float(cap[pick])
+        cap = model.capacity_batch(X).tolist()
+    best = max(cap)
+    thr = best - abs(best) * tie_rtol
+    px, py = float(point[0]), float(point[1])
+    pick, near = 0, math.inf
+    for i, (ci, (xr, xa)) in enumerate(zip(cap, np.asarray(X, dtype=float).tolist())):
+        if ci >= thr:  # in the tie
+            d = float(np.hypot(xr - px, xa - py))
+            if d < near:
+                pick, near = i, d
+    return pick, cap[pick]

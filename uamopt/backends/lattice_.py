@@ -76,9 +76,10 @@ def _period_table(n: int) -> tuple[Any, ...]:
     """The pieces of ``F(t) = sum_{u=1}^{n-1} (u t - n_u)^2``, ``n_u`` the integer nearest
     to ``u t``, over one period ``t in [0, 1)`` (``F`` is 1-periodic: ``t + 1`` moves every
     ``n_u`` by ``u``). Breakpoints: the distinct fractions ``(k + 1/2) / u``, sorted
-    (``fr``, also as a list for :mod:`bisect`), each with one of its ``(u, k)``; piece
-    ``g`` runs from ``fr[g]`` to ``fr[g + 1]`` (the last to ``1 + fr[0]``), with
-    ``A0[g] = sum_u u n_u`` and its minimum ``F_min[g]``. Read-only, cached per n."""
+    (``fr``), each with one of its ``(u, k)`` (as ``k + 1/2``, ``u`` and the weight's
+    index ``u - 1``); piece ``g`` runs from ``fr[g]`` to ``fr[g + 1]`` (the last to
+    ``1 + fr[0]``), with ``A0[g] = sum_u u n_u`` and its minimum ``F_min[g]`` (an array,
+    twice over; the rest are lists). Cached per n; do not modify."""
     u = np.arange(1, n, dtype=np.int64)
     uu = np.repeat(u, u)
     kk = np.arange(uu.size) - np.repeat(np.cumsum(u) - u, u)
@@ -98,9 +99,11 @@ def _period_table(n: int) -> tuple[Any, ...]:
     t_st = np.minimum(np.maximum(a0 / s2, fr), right)
     f_min = np.einsum("ij,ij->i", t_st[:, None] * uf - nn, t_st[:, None] * uf - nn)
     kh, iu = rep_k + 0.5, rep_u - 1  # (k + 1/2) and the weight's index of each fraction
-    for arr in (fr, kh, rep_u, iu, a0, f_min):
-        arr.flags.writeable = False
-    return fr, fr.tolist(), kh, rep_u.astype(float), iu, a0, f_min, s2
+    f_min = np.concatenate([f_min, f_min])
+    f_min.flags.writeable = False
+    # the scan reads F_min as an array; the few pieces' ends are computed from lists
+    return (fr.tolist(), kh.tolist(), rep_u.astype(float).tolist(), iu.tolist(), a0.tolist(),
+            f_min, s2)
 
 
 def _table_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float] | None:
@@ -119,7 +122,7 @@ def _table_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float
     c = model._w_step
     if c is None:
         return None
-    fr, fr_list, kh, ru, iu, a0, f_min, s2 = _period_table(model.n_columns)
+    fr_list, kh, ru, iu, a0, f_min, s2 = _period_table(model.n_columns)
     n_g = len(fr_list)
     ta, tb = a * c, b * c
     pa, pb = math.floor(ta), math.floor(tb)
@@ -129,28 +132,42 @@ def _table_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float
         if abs(t - (g // n_g + fr_list[g % n_g])) <= 1e-9:
             return None  # an end (nearly) on a breakpoint: which columns' count it is rounding
     if gb - ga <= 1:  # one piece [a, b] or two around one breakpoint
-        ends = [ga - 1, gb - 1] if gb > ga else [ga - 1]
-        gi = np.array(ends + [g + 1 for g in ends])
+        pieces = [ga - 1, gb - 1] if gb > ga else [ga - 1]
     else:
-        inner = np.arange(ga, gb - 1)  # the pieces between two breakpoints inside
-        fi = f_min[inner % n_g]
-        inner = inner[fi <= float(fi.min()) * (1.0 + 1e-9) + 1e-12]
-        gi = np.concatenate(([ga - 1], inner, [gb - 1], [ga], inner + 1, [gb]))
-    k = gi.size // 2  # pieces: gi[:k] their left breakpoints, gi[k:] their right ones
-    per, loc = np.divmod(gi, n_g)
-    cand = np.empty((3, k))
-    v = cand[:2].reshape(-1)  # the breakpoints, as the enumeration computes them
-    np.divide(kh[loc] + per * ru[loc], model._w_col[iu[loc], 0], out=v)
-    cand[0, 0], cand[1, -1] = a, b
-    a_j = a0[loc[:k]] + per[:k] * s2
-    a_j *= c  # sum_u n_u w_u of each piece, exact
-    a_j *= 1.0 / model._w2
-    np.minimum(np.maximum(a_j, cand[0], out=cand[2]), cand[1], out=cand[2])
-    cand = cand.ravel()
+        # the pieces between two breakpoints inside: ga .. gb - 2 (F_min twice over, so
+        # that up to a period of them is one slice)
+        n_in, g0 = gb - 1 - ga, ga % n_g
+        fi = f_min[g0:g0 + n_in] if n_in <= n_g else f_min[np.arange(ga, gb - 1) % n_g]
+        keep = np.flatnonzero(fi <= float(fi.min()) * (1.0 + 1e-9) + 1e-12) + ga
+        pieces = [ga - 1, *keep.tolist(), gb - 1]
+    # each piece's ends and clipped minimiser, by the enumeration's own (exact or
+    # correctly rounded) operations, here in float arithmetic on a handful of pieces
+    w = model._w_col[:, 0].tolist()
+    inv_w2 = 1.0 / model._w2
+    lo_l, hi_l, st_l = [], [], []
+    for p in pieces:
+        per, loc = divmod(p, n_g)
+        lo = (kh[loc] + per * ru[loc]) / w[iu[loc]]
+        per_n, loc_n = divmod(p + 1, n_g)
+        hi = (kh[loc_n] + per_n * ru[loc_n]) / w[iu[loc_n]]
+        lo_l.append(lo)
+        hi_l.append(hi)
+        st_l.append((a0[loc] + per * s2) * c * inv_w2)  # sum_u n_u w_u / W2, the sum exact
+    lo_l[0], hi_l[-1] = a, b
+    cand = np.array(lo_l + hi_l + [min(max(v, lo), hi) for v, lo, hi in zip(st_l, lo_l, hi_l)])
     f = model.objective_of_j(cand)
     fmin = float(f.min())
     sel = cand[f <= fmin * (1 + 1e-12) + 1e-300]
-    return (np.unique(sel) if sel.size > 1 else sel), fmin
+    return _distinct(sel), fmin
+
+
+def _distinct(sel: np.ndarray) -> np.ndarray:
+    """``np.unique(sel)`` for more than one value (two, the mirror ties, without its
+    overhead); ``sel`` itself for one."""
+    if sel.size == 2:
+        lo, hi = sel.tolist()
+        return sel[:1] if lo == hi else np.array([lo, hi] if lo < hi else [hi, lo])
+    return np.unique(sel) if sel.size > 1 else sel
 
 
 def exact_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float]:
@@ -212,7 +229,7 @@ def _enumerated_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, 
     f = model.objective_of_j(c)
     fmin = float(f.min())
     sel = c[f <= fmin * (1 + 1e-12) + 1e-300]
-    return (np.unique(sel) if sel.size > 1 else sel), fmin
+    return _distinct(sel), fmin
 
 
 def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
@@ -253,28 +270,26 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
                      extras={"certificate": cert, "J_range": (j_min, j_max), "targets_J": [t1],
                              "n_candidates": 1, "J_target": t1})
         return res
-    # the range ends are the corners themselves (exact, no projection needed)
-    top, bottom = targets >= j_max, targets <= j_min
-    inner = ~(top | bottom)
-    X = np.empty((targets.size, 2))
-    X[top] = (hi[0], lo[1])
-    X[bottom] = (lo[0], hi[1])
-    n_inner = int(inner.sum())
-    if n_inner == 1:
-        X[inner] = closest_on_one_level(model, float(targets[inner][0]), lo, hi, c,
-                                       int(s["max_steps"]), float(s["tol_m"]))
-    elif n_inner:
-        closest = closest_few if n_inner <= FEW_TARGETS else closest_on_levels
-        X[inner] = closest(model, targets[inner], lo, hi, c, int(s["max_steps"]),
-                           float(s["tol_m"]))
+    tl = targets.tolist()
+    rows: list[Any] = [(hr, la) if t >= j_max else (lr, ha) if t <= j_min else None
+                       for t in tl]  # the range ends are the box corners (exact)
+    inner = [i for i, r in enumerate(rows) if r is None]
+    steps, tol = int(s["max_steps"]), float(s["tol_m"])
+    if len(inner) == 1:
+        rows[inner[0]] = closest_on_one_level(model, tl[inner[0]], lo, hi, c, steps, tol)
+    elif inner:
+        closest = closest_few if len(inner) <= FEW_TARGETS else closest_on_levels
+        for i, p in zip(inner, closest(model, targets[inner], lo, hi, c, steps, tol)):
+            rows[i] = p
+    X = np.array(rows, dtype=float)
     extras: dict[str, Any] = {"certificate": cert, "J_range": (j_min, j_max),
-                              "targets_J": targets.tolist(), "n_candidates": int(len(X))}
+                              "targets_J": tl, "n_candidates": len(tl)}
     pick = 0
     if len(X) > 1:
         pick, cap = pick_between(model, X, c, float(s["tie_rtol"]))
         extras["capacity_mbps"] = float(mbps(cap))
     x = X[pick].copy()
-    extras["J_target"] = float(targets[pick])
+    extras["J_target"] = tl[pick]
     res = Result(x=x, fun=0.0, status=Status.OPTIMAL, nit=0,
                  solve_time_s=time.perf_counter() - t0, backend="lattice", settings=s,
                  message=f"lattice: {cert}", extras=extras)
