@@ -1,6 +1,11 @@
 r"""The ``assignment`` switching policy: which aircraft switch, and to which layer, as a
 small MILP per decision step (scipy's ``milp``, HiGHS).
 
+Size: over 500 lines on purpose: the prediction and the MILP share one indexing of
+candidates, options and pairs, and the MILP solved by parts keeps its reference (one
+HiGHS call over the same model) beside it; splitting the prediction into a module of its
+own is the next step if it grows.
+
 A decision step is a step with at least one 3-D conflict involving an aircraft flying in
 a layer (a *candidate*: active, not on a switch manoeuvre). Each candidate ``i`` gets
 binaries ``z_i`` (stay) and ``s_o`` (option ``o``: switch to an adjacent layer now),
