@@ -108,9 +108,9 @@ def test_open_orders_is_the_pairwise_rule(seed):
         lo[rng.random(m) < 0.03] = np.nan
         want = _open_brute(a, b, lo, hi)
         assert np.array_equal(open_orders(a, b, lo, hi), want)
-        # a table too large: the ends with many pairs are all open (more, never fewer)
-        small = open_orders(a, b, lo, hi, max_cells=8)
-        assert np.all(small >= want)
+        # runs of one end longer than max_run: all open (more, never fewer)
+        short = open_orders(a, b, lo, hi, max_run=2)
+        assert np.all(short >= want)
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -59,7 +59,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uamopt.params import d_safe_of, field_weights
-from uamopt.physics.kinematics import clip_norm
 from uamopt.physics.safety import effective_layers, layer_neighbours, layer_of_height
 
 __all__ = [
@@ -216,7 +215,7 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
     values_t[3] = (h - hm) ** 2
     grad_t[3, 1] = 2.0 * (h - hm)
     # goal
-    g_ok = np.all(np.isfinite(goal), axis=1)
+    g_ok = np.isfinite(goal[:, 0]) & np.isfinite(goal[:, 1])
     dgx = np.where(g_ok, x - np.where(g_ok, goal[:, 0], 0.0), 0.0)
     dgh = np.where(g_ok, h - np.where(g_ok, goal[:, 1], 0.0), 0.0)
     values_t[4] = dgx * dgx + dgh * dgh
@@ -313,8 +312,15 @@ class CpfGradientPolicy:
             fields = evaluate_fields(state.pos, state.vel, state.layer, state.in_layer,
                                      state.goal, self.scenario)
         a = fields.accel
-        if self.jerk_max is not None:
+        if self.jerk_max is None:
+            out = a.copy()
+        else:  # prev + clip_norm(a - prev, jerk dt), per component (1-D passes)
             prev = state.accel_prev
-            limited = prev + clip_norm(a - prev, self.jerk_max * self.dt)
-            a = np.where((fields.values[:, 2] > 0.0)[:, None], a, limited)
-        return np.where(state.in_layer[:, None], a, 0.0)
+            dx, dy = a[:, 0] - prev[:, 0], a[:, 1] - prev[:, 1]
+            s = _clip_scale(dx, dy, self.jerk_max * self.dt)
+            free = fields.values[:, 2] > 0.0  # the repulsive field acts: no rate limit
+            out = np.empty(a.shape)
+            out[:, 0] = np.where(free, a[:, 0], prev[:, 0] + dx * s)
+            out[:, 1] = np.where(free, a[:, 1], prev[:, 1] + dy * s)
+        out[~state.in_layer] = 0.0
+        return out

@@ -12,7 +12,10 @@
   ``searchsorted``, not all pairs); each pair is scored by its data rate with the
   scenario's phase scheme at the current positions; pairs are taken in decreasing rate
   while both ends are free. A high-layer aircraft with no free carrier is unserved (rate
-  NaN, no goal). Aircraft switching layers neither carry nor are served.
+  NaN, no goal). Aircraft switching layers neither carry nor are served. For the
+  ``discrete`` scheme the rates are first bounded (:func:`uamopt.physics.channel.rate_bounds`,
+  about 1e-4 wide) and evaluated only where the bounds leave the greedy's order open and
+  for the pairs taken (:func:`greedy_matching_bounded`: the same pairs in the same order).
 * **Goals.** For each pair a :class:`uamopt.formulations.p4.P4Model` over the P4
   horizon ``planning.horizon_s`` (default one slot ``chi dt`` if unset) from the pair's
   current positions *and velocities* is solved with the chosen backend; the solution
@@ -139,17 +142,16 @@ def greedy_matching(a: IntA, b: IntA, score: FloatA, n: int) -> IntA:
     return pick[np.argsort(rank[pick])]
 
 
-def open_orders(a: IntA, b: IntA, lo: FloatA, hi: FloatA, max_cells: int = 4_000_000
+def open_orders(a: IntA, b: IntA, lo: FloatA, hi: FloatA, max_run: int = 64
                 ) -> NDArray[np.bool_]:
     """The pairs ``j`` whose score interval ``[lo[j], hi[j]]`` meets that of another pair
     sharing an end with it (``a`` or ``b``): only for them can the intervals leave the
     order against a neighbour open. Non-finite bounds are ``(-inf, inf)`` and open.
 
-    Per end, the pairs of each end value are laid out in a row of a dense
-    ``[ends, G]`` table (``G`` the most pairs of one end: a few in the simulator) and
-    compared all against all, ``[ends, G, G]``; if that table would exceed
-    ``max_cells``, every pair of an end with more than ``sqrt(max_cells / ends)`` pairs
-    counts as open (correct, only slower: it is evaluated)."""
+    Per end, the pairs sorted by it (one integer sort): each is compared with the pairs
+    ``d = 1, 2, ...`` places further in the same run, up to the longest run (a few in
+    the simulator); in a run longer than ``max_run`` every pair counts as open
+    (correct, only slower: they are evaluated)."""
     m = a.size
     bad = ~(np.isfinite(lo) & np.isfinite(hi))
     out = bad.copy()
@@ -158,27 +160,16 @@ def open_orders(a: IntA, b: IntA, lo: FloatA, hi: FloatA, max_cells: int = 4_000
     lo_f, hi_f = np.where(bad, -np.inf, lo), np.where(bad, np.inf, hi)
     for end in (a, b):
         o = np.argsort(end, kind="stable")
-        e = end[o]
+        e, l_, h_ = end[o], lo_f[o], hi_f[o]
         start = np.ones(m, dtype=bool)
         start[1:] = e[1:] != e[:-1]
-        run = np.cumsum(start) - 1
-        first = np.flatnonzero(start)
-        slot = np.arange(m) - first[run]  # place of the pair in its end's row
-        n_ends = first.size
-        g_max = max(1, int(math.isqrt(max_cells // max(n_ends, 1))))
-        big = slot >= g_max
-        if big.any():  # ends with too many pairs: all of theirs are open
-            out[o[np.isin(run, run[big])]] = True
-        g = int(min(g_max, slot.max() + 1))
-        keep = ~big
-        t_lo = np.full((n_ends, g), np.inf)
-        t_hi = np.full((n_ends, g), -np.inf)
-        t_lo[run[keep], slot[keep]] = lo_f[o[keep]]
-        t_hi[run[keep], slot[keep]] = hi_f[o[keep]]
-        meets = (t_lo[:, :, None] <= t_hi[:, None, :]) & (t_lo[:, None, :] <= t_hi[:, :, None])
-        meets[:, np.arange(g), np.arange(g)] = False  # not with itself
-        hit = np.any(meets, axis=2)[run[keep], slot[keep]]
-        out[o[keep][hit]] = True
+        length = np.diff(np.append(np.flatnonzero(start), m))
+        flag = np.repeat(length > max_run, length)
+        for d in range(1, int(min(length.max(), max_run))):
+            meets = (e[d:] == e[:-d]) & (l_[d:] <= h_[:-d]) & (l_[:-d] <= h_[d:])
+            flag[d:] |= meets
+            flag[:-d] |= meets
+        out[o[flag]] = True
     return out
 
 

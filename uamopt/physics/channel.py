@@ -279,11 +279,17 @@ def distance(a, b, min_distance_m: float = 1.0) -> np.ndarray:
 
 def direction_cosine(a, b) -> np.ndarray:
     """cos phi = (x_b - x_a) / ||b - a|| (0 when the points coincide)."""
+    return _distance_and_cosine(a, b, 0.0)[1]
+
+
+def _distance_and_cosine(a, b, min_distance_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`distance`, :func:`direction_cosine`) of one link from one difference and
+    one ``hypot``."""
     diff = _pos(b, "b") - _pos(a, "a")
     d = np.hypot(diff[..., 0], diff[..., 1])
     with np.errstate(invalid="ignore", divide="ignore"):
         c = np.where(d > 0, diff[..., 0] / np.where(d > 0, d, 1.0), 0.0)
-    return c
+    return np.maximum(d, min_distance_m), c
 
 
 def array_response(cos_phi, n_columns: int, kappa: float = np.pi) -> np.ndarray:
@@ -318,10 +324,10 @@ def ris_ac_channel(ris, ac_k, params: ChannelParams) -> np.ndarray:
 def _progression(bs, ris, ac_k, params: ChannelParams) -> tuple[np.ndarray, np.ndarray]:
     """(|a|, psi): cascaded per-element magnitude and per-column phase step [rad]."""
     b = _bs(bs, params)
-    d1 = distance(b, ris, params.min_distance_m)
-    d2 = distance(ris, ac_k, params.min_distance_m)
+    d1, cos1 = _distance_and_cosine(b, ris, params.min_distance_m)
+    d2, cos2 = _distance_and_cosine(ris, ac_k, params.min_distance_m)
     mag = params.beta / np.sqrt(d1**params.alpha_bs_ris * d2**params.alpha_ris_ac)
-    psi = params.kappa * (direction_cosine(b, ris) - direction_cosine(ris, ac_k))
+    psi = params.kappa * (cos1 - cos2)
     mag, psi = np.broadcast_arrays(mag, psi)
     return mag, psi
 
@@ -431,7 +437,7 @@ def quantize_phases(theta, resolution_rad: float) -> np.ndarray:
 # ---------------------------------------------------------------------------------
 # the rounded scheme without [..., sqrt(L)] complex temporaries (the simulator's hot path)
 # ---------------------------------------------------------------------------------
-_CHUNK_ELEMENTS = 32_768  # columns per block: the block's arrays stay in the L2 cache
+_CHUNK_ELEMENTS = 16_384  # columns per block: the block's arrays stay in the L2 cache
 
 
 def _rounding_eps(flat: np.ndarray, n_columns: int, delta: float, m_levels: int) -> float | None:
@@ -510,11 +516,15 @@ def _rounded_blocks(flat: np.ndarray, n_columns: int, resolution_rad: float, off
     u = np.arange(n_columns, dtype=float)
     shift = off + 0.5
     step = max(1, _CHUNK_ELEMENTS // max(n_columns, 1))
+    buf = np.empty((min(step, flat.size), n_columns))  # one block's t, reused
+    # 32-bit integers convert 3x faster than 64-bit ones where they hold every t + off
+    t_top = off + float(np.max(np.abs(y), initial=0.0)) * max(n_columns - 1, 0) + 2.0
+    idx_type = np.int32 if t_top < 2.0**31 - 1 else np.intp
     for s in range(0, flat.size, step):
         rows = slice(s, min(s + step, flat.size))
-        t = y[rows][:, None] * u
+        t = np.multiply(y[rows][:, None], u, out=buf[: rows.stop - rows.start])
         t += shift
-        r = t.astype(np.intp)  # = floor(t_u + 1/2) + off: t + off + 1/2 > 0
+        r = t.astype(idx_type)  # = floor(t_u + 1/2) + off: t + off + 1/2 > 0
         redo = np.flatnonzero(redo_all[rows])
         if redo.size:
             th = quantize_phases(_optimal(flat[rows][redo], n_columns), delta)
