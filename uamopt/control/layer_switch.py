@@ -331,7 +331,9 @@ class LayerSwitcher:
             out.append(levels)
         return out[0], out[1]
 
-    def speed_envelope(self, st: SimState, gone: BoolA | None = None) -> tuple[FloatA, FloatA]:
+    def speed_envelope(self, st: SimState, gone: BoolA | None = None,
+                       neighbours: tuple[list[tuple[IntA, BoolA]], list[tuple[IntA, BoolA]]]
+                       | None = None) -> tuple[FloatA, FloatA]:
         """Speeds ``(v_lo, v_hi)`` [m/s] each aircraft flying in a layer may take over the
         next seconds under the CPF (used for the layer's members by :meth:`arrival_free`).
 
@@ -351,10 +353,12 @@ class LayerSwitcher:
         not in ``gone``, and every one of ``gone`` in between, which may stay): their
         speeds, and the balance speed at each possible leader's gap (no leader: the
         layer's speed). The union over every subset of ``gone`` leaving.
+
+        ``neighbours``: :meth:`_possible_neighbours` of ``(st, gone)`` if the caller has it.
         """
         sc = self.sc
         v = st.vel[:, 0]
-        fronts, rears = self._possible_neighbours(st, gone)
+        fronts, rears = neighbours or self._possible_neighbours(st, gone)
         v_max = float(sc.dynamics.v_max_mps)
         v_n = self.speeds[np.clip(st.layer, 0, self.speeds.size - 1)]
         ds = d_safe_of(v, sc)
@@ -402,8 +406,9 @@ class LayerSwitcher:
         sc, dt = self.sc, self.dt
         v = st.vel[:, 0]
         a_max = float(self.a_max)
+        fronts, rears = self._possible_neighbours(st, gone)  # walked once for both uses
         if self.cpf_policy == "gradient":
-            v_lo, v_hi = self.speed_envelope(st, gone)
+            v_lo, v_hi = self.speed_envelope(st, gone, (fronts, rears))
             jerk = sc.cpf.jerk_max_mps3
         else:
             v_lo, v_hi = np.zeros(st.n), np.full(st.n, float(sc.dynamics.v_max_mps))
@@ -412,7 +417,6 @@ class LayerSwitcher:
         ramp = np.arange(1, n_steps + 1)[:, None] * (np.inf if jerk is None else jerk * dt)
         ds = d_safe_of(v, sc)
         x = st.pos[:, 0]
-        fronts, rears = self._possible_neighbours(st, gone)
         repelled = np.zeros(st.n, dtype=bool)
         for f, ok in fronts:
             repelled |= ok & (f >= 0) & (x[np.maximum(f, 0)] - x < ds)
