@@ -12,7 +12,7 @@ from hypothesis import strategies as hs
 
 from uamopt import scenario
 from uamopt.params import d_safe_of
-from uamopt.physics.safety import conflict_pairs, nearest_distance, pair_flags
+from uamopt.physics.safety import conflict_pairs, pair_flags
 
 
 def brute(pos, vel, dh, c_vert, vmin, active):
@@ -133,13 +133,3 @@ def test_switching_aircraft_seen_by_both_layers():
         got = set(zip(f.tolist(), lead.tolist()))
         assert got == brute(pos.tolist(), vel.tolist(), [112.0] * 3, 1.0, 30.0, [True] * 3)
         assert want_pair in got
-
-
-def test_nearest_distance_brute():
-    rng = np.random.default_rng(3)
-    pos = rng.uniform(0, 500, (60, 2))
-    among = rng.random(60) < 0.2
-    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
-    np.fill_diagonal(d, np.inf)
-    assert nearest_distance(pos) == pytest.approx(d.min())
-    assert nearest_distance(pos, among=among) == pytest.approx(d[among].min())

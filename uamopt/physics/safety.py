@@ -48,7 +48,6 @@ __all__ = [
     "conflict_pairs",
     "pair_flags",
     "pair_codes",
-    "nearest_distance",
 ]
 
 #: Default separation parameters (docs/assumptions.md A15).  ``B``, ``b`` in m/s^2, ``t1``, ``t2`` in s,
@@ -467,24 +466,3 @@ def pair_codes(f, lead, n: int) -> NDArray[np.int64]:
     f = np.asarray(f, dtype=np.int64)
     lead = np.asarray(lead, dtype=np.int64)
     return np.unique(np.minimum(f, lead) * n + np.maximum(f, lead))
-
-
-def nearest_distance(pos: ArrayLike, active: ArrayLike | None = None,
-                     among: ArrayLike | None = None) -> float:
-    """Smallest Euclidean distance [m] between two active aircraft (``inf`` if < 2).
-
-    With ``among`` (bool ``[N]``), only pairs with at least one aircraft of ``among``.
-    Nearest neighbours from a k-d tree (:class:`scipy.spatial.cKDTree`), no all-pairs."""
-    from scipy.spatial import cKDTree
-
-    p = np.asarray(pos, dtype=float)
-    act = np.ones(p.shape[0], bool) if active is None else np.asarray(active, dtype=bool)
-    pa = p[act]
-    if pa.shape[0] < 2:
-        return float("inf")
-    tree = cKDTree(pa)
-    q = pa if among is None else p[act & np.asarray(among, dtype=bool)]
-    if q.shape[0] == 0:
-        return float("inf")
-    d, _ = tree.query(q, k=2)
-    return float(d[:, 1].min())
