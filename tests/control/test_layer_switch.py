@@ -414,3 +414,43 @@ def test_member_reach_under_the_qp_policy_is_its_hard_limits() -> None:
         out[name] = np.concatenate(worst)
     assert np.all(out["qp"] <= 1e-6)
     assert np.mean(out["gradient"] > 1.0) > 0.1  # the gradient model would not do
+
+
+def test_gap_checked_sees_a_leader_starting_in_the_same_step() -> None:
+    """gap-checked: a landing slot free with a member's current neighbours is not free if
+    one of them starts switching away in the same step (the member then speeds up, A24):
+    the start is deferred. Alone, the same request starts."""
+    rng = np.random.default_rng(19)
+    sc, st0, sw = _random_layers(rng, "gap-checked", 30, 4000.0, 8.0)
+    q = np.arange(st0.n)
+    tg = 3 - st0.layer[q]
+    r, _, c = sw.departure_blockers(st0, q, tg, np.ones(st0.n, dtype=bool))
+    # a request whose slot is free now, blocked only by the departure of c (another layer),
+    # whose own slot is free (so that c does start)
+    free_now = sw.arrival_free(st0, q, tg)
+    cases = {(int(q[a]), int(b)) for a, b in zip(r, c, strict=True) if free_now[a] and free_now[b]}
+
+    def blocked_by(i: int, c: int) -> bool:  # i's slot taken once c alone may leave too
+        gone = np.zeros(st0.n, dtype=bool)
+        gone[[i, c]] = True
+        return not sw.arrival_free(st0, np.array([i]), np.array([3 - st0.layer[i]]), gone)[0]
+
+    ok = sorted(ic for ic in cases if blocked_by(*ic))
+    assert ok, "the random traffic must hold such a case"
+    i, c0 = ok[0]
+    fc = np.zeros(st0.n, bool)
+
+    def one_step(with_c: bool):
+        st = initial_state(sc)
+        st.pos, st.vel, st.accel_prev = st0.pos.copy(), st0.vel.copy(), st0.accel_prev.copy()
+        pend = [i, c0] if with_c else [i]
+        for k in pend:
+            st.sw_state[k], st.target[k], st.backoff[k] = PENDING, 3 - st.layer[k], 1
+        f = fc.copy()
+        f[pend] = True
+        ev = sw.update(st, f, np.zeros(st.n, bool), np.random.default_rng(0), 0.0)
+        return {e["aircraft"] for e in ev if e["type"] == "start"}
+
+    assert i in one_step(with_c=False)
+    started = one_step(with_c=True)
+    assert c0 in started and i not in started

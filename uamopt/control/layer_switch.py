@@ -181,11 +181,12 @@ class LayerSwitcher:
         T = layer_switch_plan(prof, self.dt).n_steps * self.dt
         return T, st.pos[idx, 0] + 0.5 * (st.vel[idx, 0] + self.speeds[tgt]) * T
 
-    def arrival_free(self, st: SimState, idx: IntA, tgt: IntA) -> BoolA:
+    def arrival_free(self, st: SimState, idx: IntA, tgt: IntA,
+                     gone: BoolA | None = None) -> BoolA:
         """Is the landing slot of aircraft ``idx`` in layers ``tgt`` free (no blocker, see
-        :meth:`arrival_blockers`)? ``False`` where ``tgt < 0``."""
+        :meth:`arrival_blockers`, ``gone`` as there)? ``False`` where ``tgt < 0``."""
         free = tgt >= 0
-        req, _ = self.arrival_blockers(st, idx, tgt)
+        req, _ = self.arrival_blockers(st, idx, tgt, gone)
         free[req] = False
         return free
 
@@ -678,7 +679,9 @@ class LayerSwitcher:
             rdy[ready] = True
             clash = (self._competitors(st, ready, busy) > 0) | (self._competitors(st, ready, rdy) > 0)
             if self.gap_check:  # defer (back-off) a start whose landing slot is taken
-                clash |= ~self.arrival_free(st, ready, st.target[ready])
+                # judged with the members' reach widened over the ready aircraft leaving:
+                # a member whose leader starts away in this same step speeds up (A24)
+                clash |= ~self.arrival_free(st, ready, st.target[ready], gone=rdy)
             self._backoff(st, ready[clash], rng, ev)
             self._start(st, ready[~clash], ev)
         return events
