@@ -65,8 +65,11 @@ WALL_KEYS = frozenset({
 })
 # ...and every key or column named *_time_s (solve, build, compile, setup, OSQP times)
 WALL_SUFFIX = "_time_s"
-# wall-clock numbers inside printed text
-WALL_TEXT = (re.compile(r"claims hold \(\d+ s\)"), re.compile(r"\(\d+(?:\.\d+)? s wall\)"))
+# wall-clock numbers inside printed text: a run time printed last on its line, "(12 s)"
+# (uamopt reproduce: "... claims hold with the paper loop (12 s)") or "(0.9 s wall)"
+# (uamopt simulate), and "(N s wall)" anywhere
+WALL_TEXT = (re.compile(r"\((?:\d+(?:\.\d+)?|nan) s(?: wall)?\)$", re.MULTILINE),
+             re.compile(r"\(\d+(?:\.\d+)? s wall\)"))
 RESULT_EXT = {".json", ".jsonl", ".csv", ".txt", ".toml"}
 NOTE_EXT = {".png", ".gif", ".md", ".svg"}
 # files that hold only wall-clock measurements (uamopt.io.split_timings writes them)

@@ -1,13 +1,13 @@
-"""The planner's RIS assignment: the vectorised greedy is the sequential greedy, with
-scores known only within bounds it takes the same pairs in the same order, and the
-assignment step's rates are its scores."""
+"""The planner's RIS assignment: the vectorised greedy is the sequential greedy, the
+assignment is the greedy on every candidate's rate, and the assignment step's rates are
+its scores."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from uamopt.control.planner import greedy_matching, greedy_matching_bounded, open_orders
+from uamopt.control.planner import greedy_matching
 
 
 def _sequential(a, b, score):
@@ -74,7 +74,7 @@ def test_rates_in_the_assignment_step_are_its_scores():
     def direct() -> np.ndarray:
         out = np.full(st.n, np.nan)
         out[pk] = ch.data_rate(pl.bs, st.pos[pc], st.pos[pk], pl.params, pl.scheme, pl.res,
-                               pl.interferer)
+                               pl.interferer, series_sum=True)
         return out
 
     assert np.array_equal(pl.rates(st), direct(), equal_nan=True)
@@ -84,64 +84,10 @@ def test_rates_in_the_assignment_step_are_its_scores():
     assert np.array_equal(pl.rates(st), direct(), equal_nan=True)
 
 
-def _open_brute(a, b, lo, hi):
-    lo = np.where(np.isfinite(lo) & np.isfinite(hi), lo, -np.inf)
-    hi = np.where(np.isfinite(lo) & np.isfinite(hi), hi, np.inf)
-    out = np.zeros(a.size, dtype=bool)
-    for i in range(a.size):
-        for j in range(a.size):
-            if i != j and (a[i] == a[j] or b[i] == b[j]) and lo[i] <= hi[j] and lo[j] <= hi[i]:
-                out[i] = True
-    return out | ~np.isfinite(lo) | ~np.isfinite(hi)
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_open_orders_is_the_pairwise_rule(seed):
-    rng = np.random.default_rng(seed)
-    for _ in range(40):
-        n, m = int(rng.integers(2, 30)), int(rng.integers(0, 120))
-        a, b = rng.integers(0, n, m), rng.integers(0, n, m)
-        s = rng.integers(0, 40, m).astype(float)  # ties and touching intervals
-        w = rng.choice([0.0, 0.3, 1.0, 2.5], m)
-        lo, hi = s - w, s + w
-        hi[rng.random(m) < 0.05] = np.inf
-        lo[rng.random(m) < 0.03] = np.nan
-        want = _open_brute(a, b, lo, hi)
-        assert np.array_equal(open_orders(a, b, lo, hi), want)
-        # runs of one end longer than max_run: all open (more, never fewer)
-        short = open_orders(a, b, lo, hi, max_run=2)
-        assert np.all(short >= want)
-
-
-@pytest.mark.parametrize("kind", KINDS)
-def test_greedy_with_bounds_is_the_greedy(kind):
-    """Scores known within random intervals (tight, wide, exact, unbounded): the same
-    pairs in the same order as the greedy on the exact scores, with their scores, and
-    only the open pairs and the pairs taken are evaluated."""
-    for n, a, b, s, rng in _instances(kind, 120, 200, 800):
-        m = a.size
-        w = rng.choice([0.0, 1e-3, 0.05, 1.0], m) * rng.random(m)
-        lo, hi = s - w * rng.random(m), s + w * rng.random(m)
-        hi[rng.random(m) < 0.02] = np.inf
-        asked = []
-
-        def score_of(j, asked=asked, s=s):
-            asked.append(np.asarray(j))
-            return s[j]
-
-        pick, got = greedy_matching_bounded(a, b, lo, hi, score_of, n)
-        want = greedy_matching(a, b, s, n)
-        assert np.array_equal(pick, want)
-        assert np.array_equal(got, s[want])
-        seen = np.concatenate(asked) if asked else np.zeros(0, np.int64)
-        assert np.unique(seen).size == seen.size  # nobody evaluated twice
-        assert set(seen.tolist()) <= set(np.flatnonzero(open_orders(a, b, lo, hi)).tolist()) \
-            | set(want.tolist())
-
-
 def test_assignment_is_the_greedy_on_every_candidates_rate():
-    """Planner.assign (bounds, then the open and the taken pairs evaluated) against the
-    rule written out: every candidate's rate, then the greedy."""
+    """Planner.assign against the rule written out: every candidate's rate, then the
+    greedy; the same pairs as with the column sum's rates (series and column sum agree
+    within about 1e-14: no two candidates' rates are that close here)."""
     from uamopt.control.planner import Planner
     from uamopt.fleet import initial_state
     from uamopt.physics import channel as ch
@@ -168,7 +114,10 @@ def test_assignment_is_the_greedy_on_every_candidates_rate():
         kk = np.broadcast_to(served[:, None], cand.shape)[ok]
         ii = cxs[np.clip(cand, 0, cxs.size - 1)][ok]
         score = ch.data_rate(pl.bs, st.pos[ii], st.pos[kk], pl.params, pl.scheme, pl.res,
-                             pl.interferer)
+                             pl.interferer, series_sum=True)
         want = greedy_matching(ii, kk, score, st.n)
         assert np.array_equal(pc, ii[want]) and np.array_equal(pk, kk[want])
         assert np.array_equal(pl.rates(st)[pk], score[want])
+        columns = ch.data_rate(pl.bs, st.pos[ii], st.pos[kk], pl.params, pl.scheme, pl.res,
+                               pl.interferer)
+        assert np.array_equal(greedy_matching(ii, kk, columns, st.n), want)

@@ -371,6 +371,54 @@ def test_rounded_progression_sum_equals_the_column_sum(delta, n):
     assert np.max(np.abs(got - ref)) <= 1e-13 * n
 
 
+@pytest.mark.parametrize("delta", RESOLUTIONS + [2 * np.pi / 125, 2.5])
+@pytest.mark.parametrize("n", [1, 2, 5, 32, 64, 100])
+def test_rounded_sum_series_equals_the_column_sum(delta, n):
+    """The series of the rounded sum (data_rate's ``series_sum``) against the column sum
+    written out (one exp per column) and against _rounded_progression_sum, the value it
+    replaces: within 5e-14 n (measured: below 1e-14 n at n = 64). Rows at or one ulp
+    from a quantiser tie, and every row of non-uniform levels (2.5), are the column
+    sum's own values."""
+    rng = np.random.default_rng(n)
+    psi = np.concatenate([rng.uniform(-2.6 * np.pi, 2.6 * np.pi, 3000),
+                          rng.normal(0.0, 1e-3, 300), _ties(n, delta)])
+    q = ch.quantize_phases(ch._optimal(psi, n), delta)
+    written = (np.exp(1j * psi[:, None] * np.arange(n)) * np.exp(1j * q)).sum(axis=-1)
+    fast = ch._rounded_progression_sum(psi, n, delta)
+    got = ch._rounded_sum_series(psi, n, delta)
+    assert got.shape == psi.shape
+    # the tie rows (psi up to 12 pi: the column sums' own round-off grows with it) below
+    assert np.max(np.abs(got - written)[:3300]) <= 5e-14 * n
+    assert np.max(np.abs(got - fast)[:3300]) <= 5e-14 * n
+    if n > 1:  # the tie rows are the column sum's, bit for bit
+        y = -_ties(n, delta) / delta
+        at_tie = np.abs((y[:, None] * np.arange(1, n)) % 1.0 - 0.5).min(axis=1) < 1e-12
+        tie = np.flatnonzero(at_tie) + 3300
+        assert tie.size > 10 and np.array_equal(got[tie], fast[tie])
+    if delta == 2.5:
+        assert np.array_equal(got, fast)
+    assert ch._rounded_sum_series(psi.reshape(-1, 3), n, delta).shape == (psi.size // 3, 3)
+
+
+@pytest.mark.parametrize("res", [np.pi, np.pi / 3, np.pi / 12])
+@pytest.mark.parametrize("L", [16, 1024, 4096])
+def test_data_rate_series_sum_is_the_column_rate(res, L):
+    """The rates the simulator logs (``series_sum=True``) against data_rate's column sum:
+    within 1e-12 relative (measured about 1e-14 at L = 4096), with and without the
+    interferer; other schemes are unchanged."""
+    p = ChannelParams(n_elements=L)
+    ris, ac = _random_geometries(np.random.default_rng(L + 1), 4000, far=False)
+    for intf in (None, Interferer()):
+        col = ch.data_rate(None, ris, ac, p, "discrete", res, intf)
+        ser = ch.data_rate(None, ris, ac, p, "discrete", res, intf, series_sum=True)
+        assert np.max(np.abs(ser - col) / col) < 1e-12
+        lo, hi = ch.rate_bounds(None, ris, ac, p, "discrete", res, intf)
+        assert np.all((lo <= ser) & (ser <= hi))  # the bounds hold either evaluation
+    for scheme, r in (("continuous", None), ("fixed", None), ("discrete", 2.5)):
+        assert np.array_equal(ch.data_rate(None, ris, ac, p, scheme, r, series_sum=True),
+                              ch.data_rate(None, ris, ac, p, scheme, r))
+
+
 @pytest.mark.parametrize("spacing_over_lambda", [None, 0.3, 1.3])
 @pytest.mark.parametrize("L", [16, 1024, 4096])
 def test_link_budget_equals_the_column_form(spacing_over_lambda, L):
@@ -444,7 +492,10 @@ def test_data_rate_of_a_subset_is_the_batchs_bit_for_bit():
     rates: every sample's rate must not depend on the rest of the batch."""
     p = ChannelParams()
     ris, ac = _random_geometries(np.random.default_rng(3), 5000, far=False)
-    full = ch.data_rate(None, ris, ac, p, "discrete", np.pi / 3, Interferer())
     sub = np.random.default_rng(4).choice(5000, 700, replace=False)
-    part = ch.data_rate(None, ris[sub], ac[sub], p, "discrete", np.pi / 3, Interferer())
-    assert np.array_equal(part, full[sub])
+    for series in (False, True):
+        full = ch.data_rate(None, ris, ac, p, "discrete", np.pi / 3, Interferer(),
+                            series_sum=series)
+        part = ch.data_rate(None, ris[sub], ac[sub], p, "discrete", np.pi / 3, Interferer(),
+                            series_sum=series)
+        assert np.array_equal(part, full[sub])

@@ -10,12 +10,11 @@
   panel). Rule: *best capacity*, greedily. Candidate pairs are the ``n_candidates``
   nearest carriers ahead and behind each high-layer aircraft (found with one sort and
   ``searchsorted``, not all pairs); each pair is scored by its data rate with the
-  scenario's phase scheme at the current positions; pairs are taken in decreasing rate
-  while both ends are free. A high-layer aircraft with no free carrier is unserved (rate
-  NaN, no goal). Aircraft switching layers neither carry nor are served. For the
-  ``discrete`` scheme the rates are first bounded (:func:`uamopt.physics.channel.rate_bounds`,
-  about 1e-4 wide) and evaluated only where the bounds leave the greedy's order open and
-  for the pairs taken (:func:`greedy_matching_bounded`: the same pairs in the same order).
+  scenario's phase scheme at the current positions (the ``discrete`` scheme's rates by
+  the series of its RIS sum, ``data_rate(..., series_sum=True)``, docs/channel.md);
+  pairs are taken in decreasing rate while both ends are free. A high-layer aircraft
+  with no free carrier is unserved (rate NaN, no goal). Aircraft switching layers
+  neither carry nor are served.
 * **Goals.** For each pair a :class:`uamopt.formulations.p4.P4Model` over the P4
   horizon ``planning.horizon_s`` (default one slot ``chi dt`` if unset) from the pair's
   current positions *and velocities* is solved with the chosen backend; the solution
@@ -46,7 +45,9 @@
 * **Phases / rate.** The RIS phases follow the scheme at every step (the phase
   configuration is electronic and cheap; what the large time scale moves is the
   trajectory: P4 places the pair where the discrete phases lose nothing). The logged
-  data rate of a served aircraft is ``uamopt.physics.channel.data_rate`` of its pair.
+  data rate of a served aircraft is ``uamopt.physics.channel.data_rate`` of its pair,
+  with ``series_sum=True`` (within about 1e-14 relative of the column sum, a tenth of
+  its cost: the rates are logged every step for every served aircraft).
 """
 
 from __future__ import annotations
@@ -140,66 +141,6 @@ def greedy_matching(a: IntA, b: IntA, score: FloatA, n: int) -> IntA:
     taken.append(np.asarray(seq, dtype=np.int64))
     pick = np.concatenate(taken)
     return pick[np.argsort(rank[pick])]
-
-
-def open_orders(a: IntA, b: IntA, lo: FloatA, hi: FloatA, max_run: int = 64
-                ) -> NDArray[np.bool_]:
-    """The pairs ``j`` whose score interval ``[lo[j], hi[j]]`` meets that of another pair
-    sharing an end with it (``a`` or ``b``): only for them can the intervals leave the
-    order against a neighbour open. Non-finite bounds are ``(-inf, inf)`` and open.
-
-    Per end, the pairs sorted by it (one integer sort): each is compared with the pairs
-    ``d = 1, 2, ...`` places further in the same run, up to the longest run (a few in
-    the simulator); in a run longer than ``max_run`` every pair counts as open
-    (correct, only slower: they are evaluated)."""
-    m = a.size
-    bad = ~(np.isfinite(lo) & np.isfinite(hi))
-    out = bad.copy()
-    if m < 2:
-        return out
-    lo_f, hi_f = np.where(bad, -np.inf, lo), np.where(bad, np.inf, hi)
-    for end in (a, b):
-        o = np.argsort(end, kind="stable")
-        e, l_, h_ = end[o], lo_f[o], hi_f[o]
-        start = np.ones(m, dtype=bool)
-        start[1:] = e[1:] != e[:-1]
-        length = np.diff(np.append(np.flatnonzero(start), m))
-        flag = np.repeat(length > max_run, length)
-        for d in range(1, int(min(length.max(), max_run))):
-            meets = (e[d:] == e[:-d]) & (l_[d:] <= h_[:-d]) & (l_[:-d] <= h_[d:])
-            flag[d:] |= meets
-            flag[:-d] |= meets
-        out[o[flag]] = True
-    return out
-
-
-def greedy_matching_bounded(a: IntA, b: IntA, lo: FloatA, hi: FloatA, score_of, n: int
-                            ) -> tuple[IntA, FloatA]:
-    """:func:`greedy_matching` of the pairs with scores known to lie in ``[lo, hi]``,
-    evaluating ``score_of(j)`` (the exact scores of the pairs ``j``) only where needed.
-    Returns ``(taken, their scores)``, the pairs in the greedy's order: the same as
-    ``greedy_matching(a, b, score, n)`` and ``score[taken]`` with every score evaluated.
-
-    Why it is the same: the greedy takes a pair iff no pair sharing an end with it that
-    comes first is taken, so what it takes depends only on the order of pairs sharing an
-    end. Pairs whose interval meets no neighbour's (:func:`open_orders`) are ordered
-    against every neighbour by their intervals; the others are evaluated. The midpoint
-    of an interval stands for a score not evaluated. The pairs taken are evaluated (their
-    scores are returned) and put in the order of the exact scores (ties: lower ``j``
-    first, as the greedy's own order)."""
-    need = open_orders(a, b, lo, hi)
-    with np.errstate(invalid="ignore"):  # non-finite bounds: open, evaluated below
-        score = 0.5 * (lo + hi)
-    j_need = np.flatnonzero(need)
-    if j_need.size:
-        score[j_need] = score_of(j_need)
-    pick = greedy_matching(a, b, score, n)
-    late = pick[~need[pick]]
-    if late.size:
-        score[late] = score_of(late)
-    s = score[pick]
-    order = np.lexsort((pick, -s))
-    return pick[order], s[order]
 
 
 def continuity_point(model: Any, x: Any, tie_rtol: float = 1e-3) -> FloatA:
@@ -306,7 +247,7 @@ class Planner:
         else:
             ris = st.pos[st.server[k]]
         out[k] = ch.data_rate(self.bs, ris, st.pos[k], self.params, self.scheme, self.res,
-                              self.interferer)
+                              self.interferer, series_sum=True)
         return out
 
     # ------------------------------------------------------------- assignment
@@ -332,20 +273,12 @@ class Planner:
         ok = (cand >= 0) & (cand < cxs.size)
         kk = np.broadcast_to(served[:, None], cand.shape)[ok]
         ii = cxs[np.clip(cand, 0, cxs.size - 1)][ok]
-        def score_of(j: IntA) -> FloatA:
-            return ch.data_rate(self.bs, st.pos[ii[j]], st.pos[kk[j]], self.params,
-                                self.scheme, self.res, self.interferer)
-
-        # greedy best capacity (pairs ~ 4 K); with bounds of the rates, only the pairs
-        # whose order the bounds leave open and the pairs taken are evaluated
-        bounds = ch.rate_bounds(self.bs, st.pos[ii], st.pos[kk], self.params, self.scheme,
-                                self.res, self.interferer)
-        if bounds is None:
-            score = score_of(np.arange(ii.size))
-            pick = greedy_matching(ii, kk, score, st.n)
-            rate = score[pick]
-        else:
-            pick, rate = greedy_matching_bounded(ii, kk, *bounds, score_of, st.n)
+        # greedy best capacity over every candidate pair (about 4 K), each scored by its
+        # rate (the series of the rounded sum: cheaper than bounding the rates first)
+        score = ch.data_rate(self.bs, st.pos[ii], st.pos[kk], self.params, self.scheme,
+                             self.res, self.interferer, series_sum=True)
+        pick = greedy_matching(ii, kk, score, st.n)
+        rate = score[pick]
         pc, pk = ii[pick].astype(np.int64), kk[pick].astype(np.int64)
         st.server[pk] = pc
         by_k = np.argsort(pk)

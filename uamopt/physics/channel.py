@@ -78,6 +78,7 @@ import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Literal
 
 import numpy as np
@@ -631,32 +632,38 @@ _ESTIMATE_TERMS = 6
 #: Allowance for the round-off of the estimate and of :func:`_rounded_progression_sum`
 #: (both within about 1e-13 n of the exact sum), per column.
 _ESTIMATE_ROUNDOFF = 1e-10
+#: Taylor terms and interval half-width (``rho``, the largest ``Delta |f - f_c| (n - 1)``)
+#: of :func:`_rounded_sum_series`: the rest is below ``n rho^K / K!`` = 2.6e-16 n, under
+#: the round-off of the column sum itself.
+_SERIES_TERMS = 10
+_SERIES_RHO = 0.125
 
 
 @functools.lru_cache(maxsize=16)
-def _rounded_sum_table(n_columns: int, resolution_rad: float):
+def _rounded_sum_table(n_columns: int, resolution_rad: float, terms: int = _ESTIMATE_TERMS,
+                       rho_max: float = 0.5):
     r"""Taylor coefficients of ``S(f) = sum_u exp(j Delta (round(f u) - f u))`` on the
     intervals of ``f`` in ``[0, 1/2]`` between its break points (where some ``f u`` is a
-    half-integer, :func:`_half_fractions`), cut so that ``Delta |f - f_c| (n - 1) <= 1/2``
-    around each centre ``f_c``: there the rounded integers ``m_u`` are fixed and
+    half-integer, :func:`_half_fractions`), cut so that ``Delta |f - f_c| (n - 1) <=
+    rho_max`` around each centre ``f_c``: there the rounded integers ``m_u`` are fixed and
     ``S(f) = sum_k C_k (j x)^k`` with ``x = -Delta (f - f_c)`` and
     ``C_k = sum_u u^k exp(j Delta (m_u - f_c u)) / k!`` (``|C_k (j x)^k| <= n rho^k / k!``).
-    Returns (edges [I + 1], centres [I], Re C and Im C [K, I] for
-    ``K = _ESTIMATE_TERMS``, a lookup grid: the interval of each of G equal cells of
-    ``[0, 1/2]`` at its left end, with G so fine that a cell holds at most one edge, and
-    ``rho = max Delta |f - f_c| (n - 1) <= 1/2``)."""
+    Returns (edges [I + 1], centres [I], Re C and Im C [K, I] for ``K = terms``, a lookup
+    grid: the interval of each of G equal cells of ``[0, 1/2]`` at its left end, with G
+    so fine that a cell holds at most one edge, and
+    ``rho = max Delta |f - f_c| (n - 1) <= rho_max``)."""
     n, delta = int(n_columns), float(resolution_rad)
     u = np.arange(n, dtype=float)
     half, _ = _half_fractions(n)
     edges = np.concatenate([[0.0], half[half < 0.5], [0.5]])
-    h_max = 0.5 / (delta * max(n - 1, 1))
+    h_max = float(rho_max) / (delta * max(n - 1, 1))
     w = np.diff(edges)
     pieces = np.maximum(1, np.ceil(w / (2.0 * h_max))).astype(np.int64)
     step = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
     edges = np.append(np.repeat(edges[:-1], pieces) + np.repeat(w / pieces, pieces) * step, 0.5)
     centres = 0.5 * (edges[:-1] + edges[1:])
     base = np.exp(1j * delta * (np.rint(centres[:, None] * u) - centres[:, None] * u))
-    k_max = _ESTIMATE_TERMS
+    k_max = int(terms)
     re = np.empty((k_max, centres.size))
     im = np.empty((k_max, centres.size))
     for k in range(k_max):
@@ -682,6 +689,21 @@ def _rounded_sum_estimate(psi, n_columns: int, resolution_rad: float):
     ``sum_u exp(j Delta (round(f u) - f u))``: a function of ``|f|`` in ``[0, 1/2]``
     (conjugated for ``f < 0``), evaluated from the table (about a dozen terms per row
     instead of ``n`` columns)."""
+    got = _table_series(psi, n_columns, resolution_rad, _ESTIMATE_TERMS, 0.5)
+    if got is None:
+        return None
+    s, ok, rho = got
+    k = _ESTIMATE_TERMS  # the rest: sum_{i >= k} rho^i / i! per column
+    tol = rho ** k / math.factorial(k) / (1.0 - rho / (k + 1)) + _ESTIMATE_ROUNDOFF
+    return s, ok, tol
+
+
+def _table_series(psi, n_columns: int, resolution_rad: float, terms: int, rho_max: float,
+                  reduce_exactly: bool = False):
+    """``(S, ok, rho)``: the series of :func:`_rounded_sum_table` (``terms`` terms,
+    intervals of half-width ``rho_max``) evaluated per row of ``psi`` (flattened), where
+    ``ok`` (rows further than 1e-9 from an edge of the table, and finite), and rho, the
+    table's largest ``|x| (n - 1)``. None when the levels are not uniform."""
     flat = np.asarray(psi, dtype=float).reshape(-1)
     n, delta = int(n_columns), float(resolution_rad)
     if _rounding_eps(flat, n, delta, _n_levels(delta)) is None:
@@ -689,20 +711,69 @@ def _rounded_sum_estimate(psi, n_columns: int, resolution_rad: float):
     y = flat * (-1.0 / delta)
     f = y - np.rint(y)
     a = np.abs(f)
-    edges, centres, c_re, c_im, grid, rho = _rounded_sum_table(n, delta)
-    cell = np.minimum((a * (2.0 * grid.size)).astype(np.intp), grid.size - 1)
+    edges, centres, c_re, c_im, grid, rho = _rounded_sum_table(n, delta, terms, rho_max)
+    # clip, not minimum: a non-finite row (not ok) must still index the grid
+    cell = np.clip((a * (2.0 * grid.size)).astype(np.intp), 0, grid.size - 1)
     j = grid[cell]
     j += a >= edges[j + 1]  # the one edge a cell may hold
     j = np.minimum(j, centres.size - 1)
     ok = (np.minimum(a - edges[j], edges[j + 1] - a) > 1e-9) & np.isfinite(flat)
-    x = -delta * (a - centres[j])
+    if reduce_exactly:
+        # x = Delta* (f_c - |f*|) with f* = y* - p, y* = -psi / Delta* and Delta* = 2 pi / M
+        # the real level step: psi + p Delta* in three parts (Cody-Waite), the first
+        # product exact and the first sum exact (Sterbenz), so the reduced step is good
+        # to an ulp; Delta f_c from the table is rounded once
+        d_a, d_b, d_c = _level_step_parts(_n_levels(delta))
+        p = np.rint(y)
+        g = flat + p * d_a
+        g += p * d_b
+        g += p * d_c
+        x = np.abs(g)
+        np.subtract(delta * centres[j], x, out=x)
+    else:
+        x = -delta * (a - centres[j])
     re, im = c_re[-1][j], c_im[-1][j]
     for k in range(c_re.shape[0] - 2, -1, -1):  # Horner in j x (tables small: in cache)
         re, im = c_re[k][j] - x * im, c_im[k][j] + x * re
     im = np.where(f < 0.0, -im, im)
-    k = c_re.shape[0]  # the rest: sum_{i >= k} rho^i / i! per column
-    tol = rho ** k / math.factorial(k) / (1.0 - rho / (k + 1)) + _ESTIMATE_ROUNDOFF
-    return re + 1j * im, ok, tol
+    return re + 1j * im, ok, rho
+
+
+@functools.lru_cache(maxsize=16)
+def _level_step_parts(m_levels: int) -> tuple[float, float, float]:
+    """``2 pi / M`` as ``d_a + d_b + d_c``: ``d_a`` with 40 significant bits (its product
+    with a whole number of levels below 2^13 is exact), the rest of the double nearest
+    and what is left, from 2 pi to about 1e-48 (exact rational arithmetic)."""
+    two_pi = (Fraction(6.283185307179586) + Fraction(2.4492935982947064e-16)
+              + Fraction(-5.989539619436679e-33))
+    step = two_pi / int(m_levels)
+    top = float(step)
+    mant, ex = math.frexp(top)
+    d_a = math.ldexp(round(math.ldexp(mant, 40)), ex - 40)
+    d_b = float(Fraction(top) - Fraction(d_a))
+    d_c = float(step - Fraction(d_a) - Fraction(d_b))
+    return d_a, d_b, d_c
+
+
+def _rounded_sum_series(psi, n_columns: int, resolution_rad: float) -> np.ndarray:
+    """:func:`_rounded_progression_sum` by the series of :func:`_rounded_sum_table`
+    (:data:`_SERIES_TERMS` terms on intervals of half-width :data:`_SERIES_RHO`): the
+    same sum within about 1e-14 n (the truncation is below 3e-16 n; the rest is the
+    round-off of either evaluation), about ten times faster at n = 64 (a table lookup and
+    ten complex multiply-adds per row instead of n columns). Rows within 1e-9 of an edge
+    of the table (every quantiser tie is one: there the quantiser's round-off decides
+    the levels), and every row when the levels are not uniform, are the column sum's
+    own values. Each row's value depends on that row alone (a subset gives the same
+    values)."""
+    psi = np.asarray(psi, dtype=float)
+    got = _table_series(psi, n_columns, resolution_rad, _SERIES_TERMS, _SERIES_RHO, True)
+    if got is None:
+        return _rounded_progression_sum(psi, n_columns, resolution_rad)
+    s, ok, _ = got
+    redo = np.flatnonzero(~ok)
+    if redo.size:
+        s[redo] = _rounded_progression_sum(psi.reshape(-1)[redo], n_columns, resolution_rad)
+    return s.reshape(psi.shape)
 
 
 def rate_bounds(bs, ris, ac_k, params: ChannelParams, scheme: str,
@@ -930,31 +1001,42 @@ def evaluate_link(
     scheme: str = "continuous",
     resolution_rad: float | None = None,
     interference: Interferer | None = None,
+    *,
+    series_sum: bool = False,
 ) -> LinkBudget:
-    """Full link budget for one phase scheme, broadcast over the batch."""
+    """Full link budget for one phase scheme, broadcast over the batch.
+
+    ``series_sum``: the ``discrete`` scheme's RIS sum by its series
+    (:func:`_rounded_sum_series`, about ten times faster than the column sum, the same
+    value within about 1e-14 relative; docs/channel.md); the simulator's per-step rates
+    use it. Other schemes ignore it."""
     return _link_budget(
         _Geometry.of(bs, ris, ac_k, params),
         interference_power(ris, ac_k, params, interference),
         params,
         scheme,
         resolution_rad,
+        series_sum,
     )
 
 
 def _ris_amplitude(
-    g: _Geometry, params: ChannelParams, scheme: str, resolution_rad: float | None
+    g: _Geometry, params: ChannelParams, scheme: str, resolution_rad: float | None,
+    series_sum: bool = False,
 ) -> np.ndarray:
     """RIS contribution ``h_BS,i^H Theta h_i,k`` [batch] with the scheme's phases.
 
     ``continuous``: theta* makes every cascaded term real positive, so the sum is
     ``L |a|`` (no columns). ``discrete``: the rounded levels and the progression sum of
-    :func:`_progression_sum` (no ``[..., sqrt(L)]`` phases). Others: :func:`ris_sum`.
+    :func:`_rounded_progression_sum` (no ``[..., sqrt(L)]`` phases), or its series
+    (``series_sum``, :func:`_rounded_sum_series`). Others: :func:`ris_sum`.
     """
     n = params.n_columns
     if scheme == "continuous":
         return (params.n_elements * g.mag).astype(complex)
     if scheme == "discrete" and resolution_rad is not None:
-        return (n * g.mag) * _rounded_progression_sum(g.psi, n, resolution_rad)
+        rounded_sum = _rounded_sum_series if series_sum else _rounded_progression_sum
+        return (n * g.mag) * rounded_sum(g.psi, n, resolution_rad)
     return ris_sum(g.a, _scheme_phases(g, params, scheme, resolution_rad), params.n_elements)
 
 
@@ -964,8 +1046,9 @@ def _link_budget(
     params: ChannelParams,
     scheme: str,
     resolution_rad: float | None,
+    series_sum: bool = False,
 ) -> LinkBudget:
-    h = g.c + _ris_amplitude(g, params, scheme, resolution_rad)
+    h = g.c + _ris_amplitude(g, params, scheme, resolution_rad, series_sum)
     sig = np.abs(h) ** 2 * params.tx_power_w
     sig, interf = np.broadcast_arrays(sig, interf)
     sinr = sig / (params.noise_power_w + interf)
@@ -975,9 +1058,12 @@ def _link_budget(
 
 def data_rate(bs, ris, ac_k, params: ChannelParams, scheme: str = "continuous",
               resolution_rad: float | None = None,
-              interference: Interferer | None = None) -> np.ndarray:
-    """Capacity B log2(1 + SINR) [bit/s] for arrays of positions ([..., 2]; bs may be None)."""
-    return evaluate_link(bs, ris, ac_k, params, scheme, resolution_rad, interference).rate_bps
+              interference: Interferer | None = None, *,
+              series_sum: bool = False) -> np.ndarray:
+    """Capacity B log2(1 + SINR) [bit/s] for arrays of positions ([..., 2]; bs may be None).
+    ``series_sum``: as in :func:`evaluate_link`."""
+    return evaluate_link(bs, ris, ac_k, params, scheme, resolution_rad, interference,
+                         series_sum=series_sum).rate_bps
 
 
 def rate_timeseries(
