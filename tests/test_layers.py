@@ -18,7 +18,7 @@ PKG = Path(__file__).resolve().parents[1] / "uamopt"
 
 #: bottom to top; a module's layer is its first name under ``uamopt``
 LAYERS: tuple[str, ...] = (
-    "_version", "errors", "result", "io", "progress", "blas", "_toml", "physics", "scenario", "params", "fleet",
+    "_version", "errors", "result", "io", "progress", "blas", "libm", "_toml", "physics", "scenario", "params", "fleet",
     "formulations", "backends", "control", "sim", "study", "report", "cli", "__init__",
     "__main__",
 )

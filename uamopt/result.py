@@ -8,7 +8,7 @@ maximum constraint violation), never by what the backend claims: ``fun`` and
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -126,4 +126,16 @@ def finalize(model: Model, result: Result, feas_tol: float = FEAS_TOL) -> Result
         status = (Status.INFEASIBLE if status in (Status.OPTIMAL, Status.LOCALLY_OPTIMAL)
                   else Status.ERROR)
     msg = result.message or status.message
-    return replace(result, fun=float(fun), max_violation=float(viol), status=status, message=msg)
+    return _replaced(result, fun=float(fun), max_violation=float(viol), status=status,
+                     message=msg)
+
+
+def _replaced(result: Result, **changes: Any) -> Result:
+    """``dataclasses.replace(result, **changes)`` without its per-field machinery (3.6 us
+    against 0.7 us, of a lattice slot's ~100 us): Result has no ``__post_init__`` and no
+    init-only fields, so its fields copied with ``changes`` make the same object."""
+    new = object.__new__(type(result))
+    d = new.__dict__
+    d.update(result.__dict__)
+    d.update(changes)
+    return new

@@ -76,6 +76,25 @@ def test_finalize_runs_exactly_once_per_solve(monkeypatch: pytest.MonkeyPatch) -
     assert calls == ["pso", "lattice"]
 
 
+def test_finalize_returns_what_dataclasses_replace_returns() -> None:
+    """finalize copies the raw result's fields (its own replace, without dataclasses'
+    per-field machinery): every field equal to dataclasses.replace's, the raw result
+    untouched."""
+    import dataclasses
+
+    from uamopt.result import finalize
+
+    raw = Result(x=np.array([2.0]), fun=-1.0, status=Status.OPTIMAL, nit=3, solve_time_s=0.5,
+                 backend="fake", settings={"a": 1}, message="", extras={"k": [1, 2]})
+    got = finalize(Square(), raw)
+    ref = dataclasses.replace(raw, fun=4.0, max_violation=1.0, status=Status.INFEASIBLE,
+                              message=Status.INFEASIBLE.message)
+    assert type(got) is Result and got is not raw
+    for f in dataclasses.fields(Result):
+        assert repr(getattr(got, f.name)) == repr(getattr(ref, f.name)), f.name
+    assert (raw.fun, raw.status, raw.max_violation) == (-1.0, Status.OPTIMAL, 0.0)
+
+
 def test_no_other_module_calls_finalize() -> None:
     """The registry entry's solve is the only caller (adapters return raw results)."""
     callers = set()

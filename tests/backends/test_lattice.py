@@ -91,15 +91,19 @@ def test_minimisers_beat_a_dense_grid() -> None:
             np.testing.assert_allclose(m.objective_of_j(got), fmin, rtol=1e-9, atol=1e-18)
 
 
-def _slot_models(rng: np.random.Generator, n: int):
+def _slot_models(rng: np.random.Generator, n: int, interference: bool = False):
     for _ in range(n):
         xi = float(rng.choice([1 / 3, 1 / 12, 1.0, 0.3]))
         mount = "stationary" if rng.random() < 0.15 else "airborne"
         ris = {"resolution_xi": xi, "mounting": mount}
         if mount == "stationary":
             ris["stationary_position_m"] = [400.0, 100.0]
-        sc = scenario.from_mapping({"schema": "uamopt.problem/1", "ris": ris,
-                                    "planning": {"accel_mps2": float(rng.choice([0.5, 5.0]))}})
+        mapping = {"schema": "uamopt.problem/1", "ris": ris,
+                   "planning": {"accel_mps2": float(rng.choice([0.5, 5.0]))}}
+        if interference:
+            mapping["interference"] = {"position_m": [float(rng.uniform(0, 2000)), 100.0],
+                                       "power_dbm": float(rng.uniform(-10, 20))}
+        sc = scenario.from_mapping(mapping)
         T = float(rng.choice([0.5, 2.0, 5.0]))
         xr = rng.uniform(100, 1800)
         xa = xr + rng.uniform(-300, 300)
@@ -140,10 +144,11 @@ def test_few_target_projection_is_the_closest_point_of_each_level() -> None:
             assert abs(float(m.j_of(*got[k])) - tk) < 1e-9
 
 
-def test_capacity_screen_is_within_its_bound_of_capacity_batch() -> None:
+@pytest.mark.parametrize("interference", [False, True])
+def test_capacity_screen_is_within_its_bound_of_capacity_batch(interference) -> None:
     rng = np.random.default_rng(13)
     screened = 0
-    for m, lo, hi in _slot_models(rng, 200):
+    for m, lo, hi in _slot_models(rng, 200, interference):
         X = rng.uniform(lo - 5.0, hi + 5.0, (int(rng.integers(1, 6)), 2))
         exact = m.capacity_batch(X)
         scr = continuity.screen_capacities(m, X)
@@ -213,3 +218,47 @@ def test_lattice_solve_with_two_targets_takes_the_rule() -> None:
     ref = tie[np.argmin(np.hypot(*(X[tie] - m.nominal).T))]
     assert np.array_equal(r.x, X[ref])
     assert r.extras["J_target"] == t[ref]
+
+
+def _solve_by_parts(m: P4Model, tie_rtol: float = 1e-3) -> tuple[np.ndarray, list[float]]:
+    """The lattice solve's definition from the public pieces: the lattice values in the
+    range or exact_minimisers; the corners at the range ends; one level by
+    closest_on_one_level, several by closest_few; between targets pick_between."""
+    lo, hi = m.feasible_box()
+    j0, j1 = m.j_point(lo[0], hi[1]), m.j_point(hi[0], lo[1])
+    k = range(math.ceil(j0 / m.xi - 1e-12), math.floor(j1 / m.xi + 1e-12) + 1)
+    t = ([min(max(float(i) * m.xi, j0), j1) for i in k] if len(k)
+         else lattice_.exact_minimisers(m, j0, j1)[0].tolist())
+    X = np.empty((len(t), 2))
+    inner = []
+    for i, ti in enumerate(t):
+        if ti >= j1:
+            X[i] = hi[0], lo[1]
+        elif ti <= j0:
+            X[i] = lo[0], hi[1]
+        else:
+            inner.append(i)
+    if len(inner) == 1:
+        X[inner[0]] = continuity.closest_on_one_level(m, t[inner[0]], lo, hi, m.nominal, 50,
+                                                      1e-7)
+    elif inner:
+        X[inner] = continuity.closest_few(m, np.array(t)[inner], lo, hi, m.nominal)
+    pick = continuity.pick_between(m, X, m.nominal, tie_rtol)[0] if len(t) > 1 else 0
+    return X[pick], t
+
+
+def test_lattice_solve_equals_its_definition_from_the_parts() -> None:
+    """Random slots (one target, several, corners, a fixed RIS, an interferer): the
+    solve's float-list path returns the point of the rule built from the public pieces,
+    bit for bit, and the targets it reports."""
+    rng = np.random.default_rng(15)
+    lat = backends.get("lattice", "p4")
+    several = 0
+    for interference in (False, True):
+        for m, _lo, _hi in _slot_models(rng, 250, interference):
+            r = lat.solve(m, {})
+            x, t = _solve_by_parts(m)
+            assert np.array_equal(r.x, x), (r.x, x)
+            assert r.extras["targets_J"] == t
+            several += len(t) > 1
+    assert several >= 20

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -195,3 +196,20 @@ def test_one_point_paths_equal_the_batch_paths_bit_for_bit() -> None:
                 arr = m.xa_on_level(X[:, 0], t)
                 one = np.array([m.xa_on_level(float(r), t) for r in X[:, 0]])
                 assert np.array_equal(arr, one, equal_nan=True)
+
+
+def test_scalar_hypot_is_numpys_hypot_bit_for_bit() -> None:
+    """The scalar hypot of the model's float paths (the C library's through ctypes,
+    where it matches) returns np.hypot's values, also on pairs where CPython's own
+    math.hypot differs in the last bit (which would change the lattice's points)."""
+    from uamopt.libm import scalar_hypot
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-3000.0, 3000.0, 20000) * 10.0 ** rng.uniform(-4, 0, 20000)
+    y = rng.choice([100.0, -100.0, 50.0, 1.0]) * rng.uniform(0.5, 2.0, 20000)
+    ref = np.hypot(x, y)
+    got = np.array([scalar_hypot(a, b) for a, b in zip(x.tolist(), y.tolist())])
+    assert np.array_equal(got, ref)
+    assert type(scalar_hypot(3.0, 4.0)) is float and scalar_hypot(3.0, 4.0) == 5.0
+    cpython = np.array([math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist())])
+    assert np.any(cpython != ref)  # the sample holds pairs where the choice matters

@@ -6,15 +6,20 @@ Used by the ``lattice`` backend on its certified targets and by the planner
 (:func:`uamopt.control.planner.continuity_point`) on any backend's solution. Every
 function here returns what the vectorised definition returns, bit for bit or the same
 choice: :func:`closest_few` and :func:`screen_capacities` are the fast forms for the
-few targets a slot has (two or three; a NumPy call costs about 50 float operations).
+few targets a slot has (two or three; a NumPy call costs about 50 float operations),
+and :func:`project_levels` / :func:`pick_rows` their cores on Python floats and lists,
+which the ``lattice`` backend calls directly (no arrays between its steps).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
 import numpy as np
+
+from uamopt.libm import scalar_hypot
 
 
 def _j_and_grad(model: Any, r: np.ndarray, a: np.ndarray
@@ -78,40 +83,56 @@ def closest_on_levels(model: Any, targets: np.ndarray, lo: np.ndarray, hi: np.nd
     return np.column_stack([r, a])
 
 
-def _project(model: Any, ts: list[float], lo: np.ndarray, hi: np.ndarray, point: np.ndarray,
-             steps: int, tol_m: float, hyp: Any) -> list[tuple[float, float]]:
+def project_levels(model: Any, ts: list[float], box: tuple[float, float, float, float],
+                   point: tuple[float, float], steps: int, tol_m: float, hyp: Any
+                   ) -> list[tuple[float, float]]:
     """:func:`closest_on_levels`' operations in float arithmetic, the targets ``ts``
-    stepped together (its stop rule: the largest move over all of them), with the
-    hypotenuse ``hyp``: ``np.hypot`` (the C library's, which the array version calls)
-    gives its values bit for bit; ``math.sqrt``, ``min`` and ``max`` are IEEE-exact as
-    NumPy's are. The box must not be degenerate in x_r (a fixed RIS: the closed form)."""
-    lr, la, hr, ha = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    stepped together (its stop rule: the largest move over all of them), on the box
+    ``(lr, la, hr, ha)`` from the point ``(x_r, x_a)``, with the hypotenuse ``hyp`` (of
+    two floats, a float): :data:`~uamopt.libm.scalar_hypot` (``np.hypot``'s
+    values, the C library's, which the array version calls) gives its values bit for
+    bit; ``math.sqrt`` is IEEE-exact as NumPy's is, and the clips are written as
+    the comparisons ``min`` / ``max`` (and ``np.minimum`` / ``np.maximum`` on finite
+    numbers) make. The box must not be degenerate in x_r (a fixed RIS: the closed form)."""
+    lr, la, hr, ha = box
     h1, h2, sc, xb = model._dh_bs, model._dh_ra, model.j_scale, model._xb
     c1, c2 = (h1 * h1) * sc, -(h2 * h2) * sc
-    px, pa = float(point[0]), float(point[1])
+    px, pa = point
     k = len(ts)
-    rs = [min(max(px, lr), hr)] * k
-    avs = [min(max(pa, la), ha)] * k
+    u = lr if lr > px else px  # min(max(px, lr), hr), as below
+    rs = [hr if hr < u else u] * k
+    u = la if la > pa else pa
+    avs = [ha if ha < u else u] * k
+    sqrt = math.sqrt
     for it in range(steps):
         moved = 0.0
         for i in range(k):
             r, a, t = rs[i], avs[i], ts[i]
             d1, d2 = r - xb, a - r
-            q1, q2 = float(hyp(d1, h1)), float(hyp(d2, h2))
+            q1, q2 = hyp(d1, h1), hyp(d2, h2)
             j = (d1 / q1 - d2 / q2) * sc
             ja = c2 / (q2 * q2 * q2)
             jr = c1 / (q1 * q1 * q1) - ja
             g2 = jr * jr + ja * ja
             e = (t - j) / g2
             qr, qa = r + e * jr, a + e * ja
-            nrm = math.sqrt(g2)
+            nrm = sqrt(g2)
             dr, da = -ja / nrm, jr / nrm
             lam = dr * (px - qr) + da * (pa - qa)
-            l_lo = max((lr - qr) / dr, (la - qa) / da)
-            l_hi = max(min((hr - qr) / dr, (ha - qa) / da), l_lo)
-            lam = min(max(lam, l_lo), l_hi)
-            rn = min(max(qr + lam * dr, lr), hr)
-            an = min(max(qa + lam * da, la), ha)
+            # max(u, v) is v if v > u else u; min(u, v) is v if v < u else u
+            u, v = (lr - qr) / dr, (la - qa) / da
+            l_lo = v if v > u else u
+            u, v = (hr - qr) / dr, (ha - qa) / da
+            u = v if v < u else u
+            l_hi = l_lo if l_lo > u else u
+            lam = l_lo if l_lo > lam else lam
+            lam = l_hi if l_hi < lam else lam
+            u = qr + lam * dr
+            u = lr if lr > u else u
+            rn = hr if hr < u else u
+            u = qa + lam * da
+            u = la if la > u else u
+            an = ha if ha < u else u
             mv = abs(rn - r) + abs(an - a)
             if not mv <= moved:  # the largest move; a NaN stops nothing (np.max's rule)
                 moved = mv if mv == mv else math.inf
@@ -127,7 +148,7 @@ def _project(model: Any, ts: list[float], lo: np.ndarray, hi: np.ndarray, point:
         if a != xa:  # on an x_a edge: x_r from J(x_r, edge) = t (Newton, J_r > 0)
             for _ in range(3):
                 d1, d2 = r - xb, a - r
-                q1, q2 = float(hyp(d1, h1)), float(hyp(d2, h2))
+                q1, q2 = hyp(d1, h1), hyp(d2, h2)
                 j = (d1 / q1 - d2 / q2) * sc
                 jr = c1 / (q1 * q1 * q1) - c2 / (q2 * q2 * q2)
                 r = min(max(r + (t - j) / jr, lr), hr)
@@ -140,7 +161,9 @@ def closest_on_one_level(model: Any, t: float, lo: np.ndarray, hi: np.ndarray,
     """The ``lattice`` backend's point for a single target: :func:`closest_on_levels`'
     operations with ``math.hypot`` (which can differ from the C library's in the last
     bit; kept so that recorded flights stay the same)."""
-    return _project(model, [float(t)], lo, hi, point, steps, tol_m, math.hypot)[0]
+    box = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+    return project_levels(model, [float(t)], box, (float(point[0]), float(point[1])), steps,
+                          tol_m, math.hypot)[0]
 
 
 #: up to this many targets :func:`closest_few` beats :func:`closest_on_levels` (a NumPy
@@ -154,9 +177,12 @@ def closest_few(model: Any, targets: Any, lo: np.ndarray, hi: np.ndarray, point:
     ts = [float(v) for v in np.asarray(targets, dtype=float).ravel()]
     if float(hi[0]) <= float(lo[0]):  # fixed RIS: the closed form
         return closest_on_levels(model, np.array(ts), lo, hi, point, steps, tol_m)
-    return np.array(_project(model, ts, lo, hi, point, steps, tol_m, np.hypot)).reshape(-1, 2)
+    box = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+    return np.array(project_levels(model, ts, box, (float(point[0]), float(point[1])), steps,
+                                   tol_m, scalar_hypot)).reshape(-1, 2)
 
 
+@functools.lru_cache(maxsize=16)
 def _uniform_levels(resolution_rad: float) -> bool:
     """Whether 2 pi / resolution is a whole number of levels (the paper's resolutions):
     then the rounded phase of column u is the nearest multiple of the resolution."""
@@ -178,14 +204,18 @@ def screen_capacities(model: Any, X: np.ndarray) -> tuple[np.ndarray, np.ndarray
     ``capacity_batch``) for non-uniform levels or a column within 1e-9 of a rounding
     tie, where the quantiser's own round-off decides. The bound covers both
     computations' round-off (about 1e-14 relative) many times over."""
+    scr = _screen_rows(model, np.asarray(X, dtype=float).reshape(-1, 2).tolist())
+    return None if scr is None else (np.array(scr[0]), np.array(scr[1]))
+
+
+def _screen_rows(model: Any, rows: list[Any]) -> tuple[list[float], list[float]] | None:
+    """:func:`screen_capacities` of ``rows`` [(x_r, x_a), ...] (Python floats), as lists."""
     res = float(model.resolution_rad)
     if not _uniform_levels(res):
         return None
-    p = model.params
-    (h_r, h_a), (xb, hb) = (float(v) for v in model.heights_m), (float(v) for v in model.bs)
-    inter = model.interferer
+    (h_r, h_a, xb, hb, beta, dmin, n, a1, a2, ad, direct, noise0, power, scale,
+     inter) = model.link_constants()
     hyp, sc = math.hypot, model.j_scale
-    rows = np.asarray(X, dtype=float).tolist()
     geo, js = [], []
     for xr, xa in rows:  # distances BS -> RIS, RIS -> aircraft, BS -> aircraft
         q1, q2, q3 = hyp(xr - xb, h_r - hb), hyp(xa - xr, h_a - h_r), hyp(xa - xb, h_a - hb)
@@ -197,10 +227,6 @@ def screen_capacities(model: Any, X: np.ndarray) -> tuple[np.ndarray, np.ndarray
         return None
     t *= res
     s_re, s_im = np.cos(t).sum(axis=0).tolist(), np.sin(t).sum(axis=0).tolist()
-    beta, dmin, n = p.beta, p.min_distance_m, p.n_columns
-    a1, a2, ad = p.alpha_bs_ris, p.alpha_ris_ac, p.alpha_bs_direct
-    direct = math.sqrt(beta) * p.direct_amplitude_factor
-    noise0, power, scale = p.noise_power_w, p.tx_power_w, p.bandwidth_hz / math.log(2.0)
     caps, errs = [], []
     for (q1, q2, q3, xr, xa), re, im in zip(geo, s_re, s_im):
         d2 = max(q2, dmin)
@@ -210,17 +236,24 @@ def screen_capacities(model: Any, X: np.ndarray) -> tuple[np.ndarray, np.ndarray
         h2 = h_re * h_re + h_im * h_im
         noise = noise0
         if inter is not None:  # direct + non-coherent RIS interference
-            ix, ih = (float(v) for v in inter.position)
+            ix, ih, ipow = inter
             d_ik, d_ii = max(hyp(xa - ix, h_a - ih), dmin), max(hyp(xr - ix, h_r - ih), dmin)
-            noise += inter.power_w * (beta / d_ik ** a2
-                                      + p.n_elements * beta / d_ii ** a2 * beta / d2 ** a2)
+            noise += ipow * (beta / d_ik ** a2
+                             + model.params.n_elements * beta / d_ii ** a2 * beta / d2 ** a2)
         cap = math.log1p(h2 * power / noise) * scale
         caps.append(cap)
         # |h| to ~1e-13 n^2 |a| absolute (n exponentials of phases good to ~1e-14, J to a
         # few ulps), the rest to ~1e-15 relative; the capacity's relative error is at
         # most the signal's (d log(1+s) / log(1+s) <= ds / s)
         errs.append(cap * (8e-13 * n * amp / math.sqrt(h2) + 1e-12))
-    return np.array(caps), np.array(errs)
+    return caps, errs
+
+
+def _array_max(v: list[float]) -> float:
+    """``np.max`` of a few floats: NaN if any is NaN (Python's ``max`` skips a NaN that
+    is not first)."""
+    m = max(v)
+    return m if all(x == x for x in v) else math.nan
 
 
 def pick_between(model: Any, X: np.ndarray, point: np.ndarray, tie_rtol: float = 1e-3
@@ -234,23 +267,31 @@ def pick_between(model: Any, X: np.ndarray, point: np.ndarray, tie_rtol: float =
     row's side of the tie threshold, else from ``capacity_batch`` itself: the same
     choice either way (the rule in float arithmetic: NumPy's max, comparisons and
     hypot on the same numbers; the first of equal distances)."""
-    scr = screen_capacities(model, X)
+    rows = np.asarray(X, dtype=float).reshape(-1, 2).tolist()
+    return pick_rows(model, rows, (float(point[0]), float(point[1])), tie_rtol)
+
+
+def pick_rows(model: Any, rows: list[Any], point: tuple[float, float], tie_rtol: float = 1e-3
+              ) -> tuple[int, float]:
+    """:func:`pick_between` on ``rows`` [(x_r, x_a), ...] and ``point`` (x_r, x_a) as
+    Python floats (the ``lattice`` backend's targets are lists)."""
+    scr = _screen_rows(model, rows)
     cap = None
     if scr is not None:
-        cap = scr[0].tolist()
+        cap = scr[0]
         best = max(cap)
         thr = best - abs(best) * tie_rtol
-        if min(abs(ci - thr) for ci in cap) <= 3.0 * float(scr[1].max()):
+        if min(abs(ci - thr) for ci in cap) <= 3.0 * _array_max(scr[1]):
             cap = None  # a row within round-off of the threshold: the exact capacities
     if cap is None:
-        cap = model.capacity_batch(X).tolist()
+        cap = model.capacity_batch(np.array(rows, dtype=float).reshape(-1, 2)).tolist()
     best = max(cap)
     thr = best - abs(best) * tie_rtol
-    px, py = float(point[0]), float(point[1])
+    px, py = point
     pick, near = 0, math.inf
-    for i, (ci, (xr, xa)) in enumerate(zip(cap, np.asarray(X, dtype=float).tolist())):
+    for i, (ci, (xr, xa)) in enumerate(zip(cap, rows)):
         if ci >= thr:  # in the tie
-            d = float(np.hypot(xr - px, xa - py))
+            d = scalar_hypot(xr - px, xa - py)  # np.hypot's value
             if d < near:
                 pick, near = i, d
     return pick, cap[pick]

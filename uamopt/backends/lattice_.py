@@ -53,13 +53,13 @@ import numpy as np
 
 from uamopt.backends.continuity import (
     FEW_TARGETS,
-    closest_few,
     closest_on_levels,
-    closest_on_one_level,
-    pick_between,
+    pick_rows,
+    project_levels,
 )
 from uamopt.backends.registry import Backend, known_settings, register
 from uamopt.io import mbps
+from uamopt.libm import scalar_hypot
 from uamopt.result import Result, Status
 
 _EPS = float(np.finfo(float).eps)
@@ -76,8 +76,7 @@ def _period_table(n: int) -> tuple[Any, ...]:
     """The pieces of ``F(t) = sum_{u=1}^{n-1} (u t - n_u)^2``, ``n_u`` the integer nearest
     to ``u t``, over one period ``t in [0, 1)`` (``F`` is 1-periodic: ``t + 1`` moves every
     ``n_u`` by ``u``). Breakpoints: the distinct fractions ``(k + 1/2) / u``, sorted
-    (``fr``), each with one of its ``(u, k)`` (as ``k + 1/2``, ``u`` and the weight's
-    index ``u - 1``); piece ``g`` runs from ``fr[g]`` to ``fr[g + 1]`` (the last to
+    (``fr``), each with one of its ``(u, k)`` (as ``k + 1/2`` and ``u``); piece ``g`` runs from ``fr[g]`` to ``fr[g + 1]`` (the last to
     ``1 + fr[0]``), with ``A0[g] = sum_u u n_u`` and its minimum ``F_min[g]`` (an array,
     twice over; the rest are lists). Cached per n; do not modify."""
     u = np.arange(1, n, dtype=np.int64)
@@ -98,12 +97,11 @@ def _period_table(n: int) -> tuple[Any, ...]:
     a0 = nn @ uf
     t_st = np.minimum(np.maximum(a0 / s2, fr), right)
     f_min = np.einsum("ij,ij->i", t_st[:, None] * uf - nn, t_st[:, None] * uf - nn)
-    kh, iu = rep_k + 0.5, rep_u - 1  # (k + 1/2) and the weight's index of each fraction
+    kh = rep_k + 0.5  # (k + 1/2) of each fraction
     f_min = np.concatenate([f_min, f_min])
     f_min.flags.writeable = False
     # the scan reads F_min as an array; the few pieces' ends are computed from lists
-    return (fr.tolist(), kh.tolist(), rep_u.astype(float).tolist(), iu.tolist(), a0.tolist(),
-            f_min, s2)
+    return fr.tolist(), kh.tolist(), rep_u.astype(float).tolist(), a0.tolist(), f_min, s2
 
 
 def _table_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float] | None:
@@ -119,10 +117,16 @@ def _table_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float
     two end pieces and the interior pieces whose ``F_min`` is within 1e-9 of the least
     interior one (which is attained in the range, so the global minimum is at most
     that) can hold a point within 1e-12 of the minimum: f is evaluated on those."""
+    fast = _table_list(model, a, b)
+    return None if fast is None else (np.array(fast[0]), fast[1])
+
+
+def _table_list(model: Any, a: float, b: float) -> tuple[list[float], float] | None:
+    """:func:`_table_minimisers` with the minimisers as a sorted list of floats."""
     c = model._w_step
     if c is None:
         return None
-    fr_list, kh, ru, iu, a0, f_min, s2 = _period_table(model.n_columns)
+    fr_list, kh, ru, a0, f_min, s2 = _period_table(model.n_columns)
     n_g = len(fr_list)
     ta, tb = a * c, b * c
     pa, pb = math.floor(ta), math.floor(tb)
@@ -138,18 +142,18 @@ def _table_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float
         # that up to a period of them is one slice)
         n_in, g0 = gb - 1 - ga, ga % n_g
         fi = f_min[g0:g0 + n_in] if n_in <= n_g else f_min[np.arange(ga, gb - 1) % n_g]
-        keep = np.flatnonzero(fi <= float(fi.min()) * (1.0 + 1e-9) + 1e-12) + ga
-        pieces = [ga - 1, *keep.tolist(), gb - 1]
+        keep = (fi <= float(fi.min()) * (1.0 + 1e-9) + 1e-12).nonzero()[0].tolist()
+        pieces = [ga - 1, *[g + ga for g in keep], gb - 1]
     # each piece's ends and clipped minimiser, by the enumeration's own (exact or
-    # correctly rounded) operations, here in float arithmetic on a handful of pieces
-    w = model._w_col[:, 0].tolist()
+    # correctly rounded) operations, here in float arithmetic on a handful of pieces;
+    # the weight of column u, u / xi, is exactly c u (what _w_step certifies)
     inv_w2 = 1.0 / model._w2
     lo_l, hi_l, st_l = [], [], []
     for p in pieces:
         per, loc = divmod(p, n_g)
-        lo = (kh[loc] + per * ru[loc]) / w[iu[loc]]
+        lo = (kh[loc] + per * ru[loc]) / (c * ru[loc])
         per_n, loc_n = divmod(p + 1, n_g)
-        hi = (kh[loc_n] + per_n * ru[loc_n]) / w[iu[loc_n]]
+        hi = (kh[loc_n] + per_n * ru[loc_n]) / (c * ru[loc_n])
         lo_l.append(lo)
         hi_l.append(hi)
         st_l.append((a0[loc] + per * s2) * c * inv_w2)  # sum_u n_u w_u / W2, the sum exact
@@ -157,8 +161,15 @@ def _table_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float
     cand = np.array(lo_l + hi_l + [min(max(v, lo), hi) for v, lo, hi in zip(st_l, lo_l, hi_l)])
     f = model.objective_of_j(cand)
     fmin = float(f.min())
-    sel = cand[f <= fmin * (1 + 1e-12) + 1e-300]
-    return _distinct(sel), fmin
+    return _distinct_list(cand[f <= fmin * (1 + 1e-12) + 1e-300].tolist()), fmin
+
+
+def _distinct_list(sel: list[float]) -> list[float]:
+    """:func:`_distinct` on a list: the same values in the same order."""
+    if len(sel) == 2:
+        lo, hi = sel
+        return sel[:1] if lo == hi else [lo, hi] if lo < hi else [hi, lo]
+    return np.unique(sel).tolist() if len(sel) > 1 else sel
 
 
 def _distinct(sel: np.ndarray) -> np.ndarray:
@@ -186,6 +197,12 @@ def exact_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float]
     if fast is not None:
         return fast
     return _enumerated_minimisers(model, a, b)
+
+
+def _minimiser_list(model: Any, a: float, b: float) -> list[float]:
+    """The minimisers of :func:`exact_minimisers` as a sorted list (the solver's path)."""
+    fast = _table_list(model, a, b)
+    return fast[0] if fast is not None else _enumerated_minimisers(model, a, b)[0].tolist()
 
 
 def _enumerated_minimisers(model: Any, a: float, b: float) -> tuple[np.ndarray, float]:
@@ -236,59 +253,61 @@ def solve(model: Any, settings: dict[str, Any] | None = None) -> Result:
     """Exact P4 (needs a :class:`~uamopt.formulations.p4.P4Model`); raw result."""
     s = known_settings(DEFAULTS, settings)
     t0 = time.perf_counter()
-    lo, hi = model.feasible_box()
-    if lo[0] > hi[0] or lo[1] > hi[1]:
+    lr, la, hr, ha = model._box_floats  # the feasible box (model.feasible_box) as floats
+    if lr > hr or la > ha:
         x = np.clip(model.x0, model.lower, model.upper)
         res = Result(x=x, fun=np.nan, status=Status.INFEASIBLE, backend="lattice", settings=s,
                      solve_time_s=time.perf_counter() - t0,
                      message="P4 infeasible: no forward move within reach and airspace",
                      extras={"certificate": "empty feasible box"})
         return res
-    lr, la, hr, ha = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
     j_min, j_max = model.j_point(lr, ha), model.j_point(hr, la)
     xi = model.xi
     k = range(math.ceil(j_min / xi - 1e-12), math.floor(j_max / xi + 1e-12) + 1)
     if len(k):
-        targets = np.array([min(max(float(i) * xi, j_min), j_max) for i in k])
+        tl = [min(max(float(i) * xi, j_min), j_max) for i in k]
         cert = "lattice point reachable (objective 0)"
     else:
-        targets, _ = exact_minimisers(model, j_min, j_max)
+        tl = _minimiser_list(model, j_min, j_max)
         cert = "no lattice point reachable: exact minimum of f over the reachable J range"
     c = model.nominal
-    if targets.size == 1:  # the usual case: one optimal curve, no capacity needed
-        t1 = float(targets[0])
+    point = (float(c[0]), float(c[1]))
+    box = (lr, la, hr, ha)
+    steps, tol = int(s["max_steps"]), float(s["tol_m"])
+    if len(tl) == 1:  # the usual case: one optimal curve, no capacity needed
+        t1 = tl[0]
         if t1 >= j_max:
             x = np.array([hr, la])
         elif t1 <= j_min:
             x = np.array([lr, ha])
         else:
-            x = np.array(closest_on_one_level(model, t1, lo, hi, c, int(s["max_steps"]),
-                                             float(s["tol_m"])))
+            x = np.array(project_levels(model, [t1], box, point, steps, tol, math.hypot)[0])
         res = Result(x=x, fun=0.0, status=Status.OPTIMAL, nit=0,
                      solve_time_s=time.perf_counter() - t0, backend="lattice", settings=s,
                      message=f"lattice: {cert}",
                      extras={"certificate": cert, "J_range": (j_min, j_max), "targets_J": [t1],
                              "n_candidates": 1, "J_target": t1})
         return res
-    tl = targets.tolist()
     rows: list[Any] = [(hr, la) if t >= j_max else (lr, ha) if t <= j_min else None
                        for t in tl]  # the range ends are the box corners (exact)
     inner = [i for i, r in enumerate(rows) if r is None]
-    steps, tol = int(s["max_steps"]), float(s["tol_m"])
-    if len(inner) == 1:
-        rows[inner[0]] = closest_on_one_level(model, tl[inner[0]], lo, hi, c, steps, tol)
+    if len(inner) == 1:  # one level: the single-target projection (closest_on_one_level)
+        rows[inner[0]] = project_levels(model, [tl[inner[0]]], box, point, steps, tol,
+                                        math.hypot)[0]
     elif inner:
-        closest = closest_few if len(inner) <= FEW_TARGETS else closest_on_levels
-        for i, p in zip(inner, closest(model, targets[inner], lo, hi, c, steps, tol)):
+        ts = [tl[i] for i in inner]
+        if len(inner) <= FEW_TARGETS and not hr <= lr:  # closest_few's float path
+            pts = project_levels(model, ts, box, point, steps, tol, scalar_hypot)
+        else:
+            lo, hi = model.feasible_box()
+            pts = closest_on_levels(model, np.array(ts), lo, hi, c, steps, tol).tolist()
+        for i, p in zip(inner, pts):
             rows[i] = p
-    X = np.array(rows, dtype=float)
     extras: dict[str, Any] = {"certificate": cert, "J_range": (j_min, j_max),
                               "targets_J": tl, "n_candidates": len(tl)}
-    pick = 0
-    if len(X) > 1:
-        pick, cap = pick_between(model, X, c, float(s["tie_rtol"]))
-        extras["capacity_mbps"] = float(mbps(cap))
-    x = X[pick].copy()
+    pick, cap = pick_rows(model, rows, point, float(s["tie_rtol"]))
+    extras["capacity_mbps"] = float(mbps(cap))
+    x = np.array(rows[pick], dtype=float)
     extras["J_target"] = tl[pick]
     res = Result(x=x, fun=0.0, status=Status.OPTIMAL, nit=0,
                  solve_time_s=time.perf_counter() - t0, backend="lattice", settings=s,

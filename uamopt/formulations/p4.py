@@ -55,6 +55,7 @@ import numpy as np
 from uamopt.errors import InputError
 from uamopt.formulations.problem import problem_table
 from uamopt.io import mbps
+from uamopt.libm import scalar_hypot
 from uamopt.params import channel_params_from, interferer_from
 from uamopt.physics import channel as ch
 from uamopt.physics.kinematics import horizontal_accel_bound, reachable_interval
@@ -213,6 +214,7 @@ class P4Model:
         self._f_weights = np.full(self.n_columns - 1, self._f_scale)  # sum as one matvec
         self._xb, self._dh_bs = float(self.bs[0]), float(h_r - self.bs[1])
         self._dh_ra = float(h_a - h_r)
+        self._link: tuple[Any, ...] | None = None  # see link_constants
         self._rows_cache: dict[int, tuple[Any, ...]] = {}  # see _row_constants
         # every constraint is a bound on one coordinate: combined lower / upper limits,
         # i.e. the feasible box (:meth:`feasible_box`)
@@ -220,6 +222,7 @@ class P4Model:
                                                        self.x_now + self.min_advance_m, -np.inf))
         xmax = np.inf if self.x_max_m is None else self.x_max_m
         self._hi_all = np.minimum(self.upper, np.where(self.moving, xmax, np.inf))
+        self._box_floats = (*self._lo_all.tolist(), *self._hi_all.tolist())  # (lr, la, hr, ha)
         self._nlp: dict[str, Any] | None = None
 
     # ------------------------------------------------------------- constructors
@@ -245,9 +248,9 @@ class P4Model:
         """:meth:`j_of` of one point in float arithmetic (the same operations, so the
         same value; a NumPy call on one element costs ~50 float operations)."""
         d_bs, d_ik = x_r - self._xb, x_a - x_r
-        # np.hypot, not math.hypot: CPython's own hypot can differ from the C library's
-        # (which NumPy uses) in the last bit
-        j = d_bs / float(np.hypot(d_bs, self._dh_bs)) - d_ik / float(np.hypot(d_ik, self._dh_ra))
+        # np.hypot's values, not math.hypot's: CPython's own hypot can differ from the C
+        # library's (which NumPy uses) in the last bit
+        j = d_bs / scalar_hypot(d_bs, self._dh_bs) - d_ik / scalar_hypot(d_ik, self._dh_ra)
         return j * self.j_scale if self.j_scale != 1.0 else j
 
     def xa_on_level(self, x_r: Any, target: float) -> Any:
@@ -257,12 +260,13 @@ class P4Model:
         J is strictly decreasing in x_a: cos phi_ik = dx / hypot(dx, dh) must equal
         c = cos phi_BS - target / scale, so ``dx = |dh| c / sqrt(1 - c^2)``.
         """
-        (h_r, h_a), (xb, hb) = self.heights_m, self.bs
-        if isinstance(x_r, float):
-            c1 = (x_r - xb) / float(np.hypot(x_r - xb, h_r - hb)) - target / self.j_scale
+        if isinstance(x_r, float):  # the constants as Python floats: the same values
+            d = x_r - self._xb
+            c1 = d / scalar_hypot(d, self._dh_bs) - target / self.j_scale
             if not abs(c1) < 1.0:
                 return math.nan
-            return x_r + abs(h_a - h_r) * c1 / math.sqrt(1.0 - c1 * c1)
+            return x_r + abs(self._dh_ra) * c1 / math.sqrt(1.0 - c1 * c1)
+        (h_r, h_a), (xb, hb) = self.heights_m, self.bs
         x_r = np.asarray(x_r, dtype=float)
         c = (x_r - xb) / np.hypot(x_r - xb, h_r - hb) - target / self.j_scale
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -360,7 +364,7 @@ class P4Model:
         """(objective, max violation) at one point: :meth:`evaluate_batch`'s operations
         on one row, with the two coordinates in float arithmetic."""
         x = np.asarray(x, dtype=float).reshape(2)
-        r, a = float(x[0]), float(x[1])
+        r, a = x.tolist()
         if not (math.isfinite(r) and math.isfinite(a)):
             f, v = self.evaluate_batch(x.reshape(1, 2))
             return float(f[0]), float(v[0])
@@ -370,10 +374,29 @@ class P4Model:
 
         def mx(p: float, q: float) -> float:  # np.maximum's choice (ties: the first)
             return p if p >= q else q
-        lo, hi = self._lo_all, self._hi_all
-        v0 = mx(mx(float(lo[0]) - r, r - float(hi[0])), 0.0)
-        v1 = mx(mx(float(lo[1]) - a, a - float(hi[1])), 0.0)
+        lr, la, hr, ha = self._box_floats
+        v0 = mx(mx(lr - r, r - hr), 0.0)
+        v1 = mx(mx(la - a, a - ha), 0.0)
         return fun, mx(v0, v1)
+
+    def link_constants(self) -> tuple[Any, ...]:
+        """The link budget's scalars as Python floats, once per model (the capacity
+        screen of :mod:`uamopt.backends.continuity` runs in float arithmetic):
+        ``(h_r, h_a, x_BS, h_BS, beta, d_min, n, alpha_bs_ris, alpha_ris_ac,
+        alpha_bs_direct, direct amplitude sqrt(beta) x factor, noise power [W], tx
+        power [W], bandwidth / ln 2, interferer)``, the interferer None or ``(x_I,
+        h_I, power [W])``."""
+        if self._link is None:
+            p, inter = self.params, self.interferer
+            (h_r, h_a), (xb, hb) = (float(v) for v in self.heights_m), (float(v) for v in self.bs)
+            beta = p.beta
+            self._link = (h_r, h_a, xb, hb, beta, p.min_distance_m, p.n_columns,
+                          p.alpha_bs_ris, p.alpha_ris_ac, p.alpha_bs_direct,
+                          math.sqrt(beta) * p.direct_amplitude_factor, p.noise_power_w,
+                          p.tx_power_w, p.bandwidth_hz / math.log(2.0),
+                          None if inter is None else (*(float(v) for v in inter.position),
+                                                      inter.power_w))
+        return self._link
 
     # ---------------------------------------------------------------- capacity
     def capacity_batch(self, X: Any, scheme: str = "discrete") -> np.ndarray:
