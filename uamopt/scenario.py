@@ -309,6 +309,9 @@ class LayerSwitching(_Section):
     assignment_switch_cost_s: NonNegFloat = 0.5
     assignment_horizon_s: Annotated[PosFloat, Field(le=60.0)] = 10.0
     assignment_time_limit_s: Annotated[PosFloat, Field(le=10.0)] = 0.05
+    # delays [s] of the assignment's deferred options (docs/simulator.md): the same
+    # switches started later, never started themselves; () = decide about now only
+    assignment_defer_s: Annotated[tuple[PosFloat, ...], Field(max_length=4)] = (1.0,)
 
     @model_validator(mode="after")
     def _check(self) -> LayerSwitching:

@@ -356,7 +356,7 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
                      exclusive: IntA, land_sep_m: FloatA, switch_cost_s: float,
                      time_limit_s: float, requires: IntA | None = None,
                      cand: IntA | None = None, decompose: bool = True,
-                     stay_if: IntA | None = None) -> Decision:
+                     stay_if: IntA | None = None, deferred: BoolA | None = None) -> Decision:
     """Build and solve the MILP (module docstring).
 
     Parameters
@@ -378,6 +378,10 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
         ``j >= 0`` (the member is a candidate too) only while ``j`` stays,
         ``s_o - z_c + z_j <= 1``.
     cand : aircraft index per candidate (reported back in the Decision).
+    deferred : ``[n_o]`` options that start later (timing options of
+        :meth:`~uamopt.control.layer_switch.LayerSwitcher.decide`): modelled like the
+        others, but a candidate that chooses one stays now (target -1; counted in
+        ``extras["n_deferred"]``).
     time_limit_s : HiGHS's time limit, per call (a component too large to enumerate, or
         the one call with ``decompose=False``); without an optimum within it, status 1
         (the policy falls back to Alg. 3). Enumeration is bounded and not timed.
@@ -450,15 +454,19 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
     elapsed = time.perf_counter() - t0
     target = np.full(C, -1, dtype=np.int64)
     pred = float("nan")
+    n_deferred = 0
     if status == 0:
         on = np.flatnonzero(x[C:C + n_o] > 0.5)
-        target[opt_c[on]] = opt_l[on]
+        later = np.zeros(n_o, dtype=bool) if deferred is None else np.asarray(deferred, bool)
+        target[opt_c[on[~later[on]]]] = opt_l[on[~later[on]]]
+        n_deferred = int(np.count_nonzero(later[on]))
         pred = float(conflict_cost @ x)
     return Decision(candidates=np.arange(C) if cand is None else np.asarray(cand),
                     target=target, status=status, message=message,
                     solve_time_s=elapsed, predicted_conflict_s=pred,
                     predicted_stay_s=stay_total, n_vars=nv, n_constraints=n_rows,
-                    extras=dict(build_s=t1 - t0, milp_s=elapsed - (t1 - t0), **parts))
+                    extras=dict(build_s=t1 - t0, milp_s=elapsed - (t1 - t0),
+                                n_deferred=n_deferred, **parts))
 
 
 def _solve_by_parts(x: FloatA, stay_cost: FloatA, opt_c: IntA, cost_s: FloatA, ci: IntA,

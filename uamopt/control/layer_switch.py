@@ -458,15 +458,45 @@ class LayerSwitcher:
         both_c = np.concatenate([np.arange(C), np.arange(C)])
         both_l = np.concatenate([st.layer[cand] + 1, st.layer[cand] - 1])
         inside = (both_l >= cfg.min_target_layer) & (both_l <= nl - 1)
-        oc, ol = both_c[inside], both_l[inside]
-        req, blk = self.arrival_blockers(st, cand[oc], ol)
-        hard = np.zeros(oc.size, dtype=bool)
-        hard[req[(blk < 0) | (where[np.maximum(blk, 0)] < 0)]] = True
         # leader departure: slots free only while a candidate neighbour of a member stays
         gone = np.zeros(n, dtype=bool)
         gone[cand] = True
-        dep_r, dep_j, dep_c = self.departure_blockers(st, cand[oc], ol, gone)
-        oc, ol = oc[~hard], ol[~hard]
+        # deferred options (timing, A24): the switches that are not free now, started
+        # after each delay of assignment_defer_s from the state the CPF flies to meanwhile
+        # (nobody starting a switch); never started themselves, they value a stay that
+        # can end soon
+        groups: list[tuple[int, SimState]] = [(0, st)]
+        g_c, g_l, g_d, g_req, g_blk, g_dr, g_dj, g_dc = ([] for _ in range(8))
+        base = 0
+        oc_k, ol_k = both_c[inside], both_l[inside]
+        for k in [0] + self._defer_steps():
+            if k:
+                if not oc_k.size:
+                    break
+                groups.append((k, self.flown(st, k)))
+            s_k = groups[-1][1]
+            r_k, b_k = self.arrival_blockers(s_k, cand[oc_k], ol_k)
+            dr_k, dj_k, dc_k = self.departure_blockers(s_k, cand[oc_k], ol_k, gone)
+            g_c.append(oc_k)
+            g_l.append(ol_k)
+            g_d.append(np.full(oc_k.size, k, dtype=np.int64))
+            g_req.append(r_k + base)
+            g_blk.append(b_k)
+            g_dr.append(dr_k + base)
+            g_dj.append(dj_k)
+            g_dc.append(dc_k)
+            base += oc_k.size
+            if not k:  # later, only what is blocked or constrained now
+                tied = np.zeros(oc_k.size, dtype=bool)
+                tied[r_k] = True
+                tied[dr_k] = True
+                oc_k, ol_k = oc_k[tied], ol_k[tied]
+        oc, ol, od = np.concatenate(g_c), np.concatenate(g_l), np.concatenate(g_d)
+        req, blk = np.concatenate(g_req), np.concatenate(g_blk)
+        dep_r, dep_j, dep_c = np.concatenate(g_dr), np.concatenate(g_dj), np.concatenate(g_dc)
+        hard = np.zeros(oc.size, dtype=bool)
+        hard[req[(blk < 0) | (where[np.maximum(blk, 0)] < 0)]] = True
+        oc, ol, od = oc[~hard], ol[~hard], od[~hard]
         renum = np.cumsum(~hard) - 1
         soft = ~hard[req]
         need_o, need_j = renum[req[soft]], blk[soft]  # option, aircraft that must leave
@@ -477,14 +507,21 @@ class LayerSwitcher:
         # options that no feasible choice can take (their blocker cannot leave) need no
         # prediction: their ghosts take no part (dropped below; same optimum)
         possible = possible_options(C, oc, np.stack([need_o, where[need_j]], axis=1))
-        plan = layer_switch_plan(self._profile(st.vel[ai, 0], st.pos[ai, 1], ol), self.dt)
+        # a ghost starts from its group's state: a deferred one flies level at the speed
+        # it has then, from where that puts it now, and starts its plan after the delay
+        g_pos, g_vel = st.pos[ai].copy(), st.vel[ai].copy()
+        for k, s_k in groups[1:]:
+            m = od == k
+            g_vel[m] = s_k.vel[ai[m]]
+            g_pos[m] = s_k.pos[ai[m]] - g_vel[m] * (k * self.dt)
+        plan = layer_switch_plan(self._profile(g_vel[:, 0], g_pos[:, 1], ol), self.dt)
         # points: every aircraft as it flies on, then one ghost per option flying its switch
         sw = st.active & (st.sw_state == SWITCHING)
-        v_ghost = np.maximum(np.abs(st.vel[ai, 0]), self.speeds[ol])
+        v_ghost = np.maximum(np.abs(g_vel[:, 0]), self.speeds[ol])
         a, b, count, dmin = predict(
-            np.concatenate([st.pos, st.pos[ai]]), np.concatenate([st.vel, st.vel[ai]]),
+            np.concatenate([st.pos, g_pos]), np.concatenate([st.vel, g_vel]),
             np.concatenate([st.active, possible]),
-            np.concatenate([np.where(sw, st.sw_k, 0), np.zeros(n_o, np.int64)]),
+            np.concatenate([np.where(sw, st.sw_k, 0), -od]),
             np.concatenate([np.where(sw, st.sw_n, 0), plan.n_steps]),
             np.concatenate([np.where(sw, st.sw_ax, 0.0), plan.a_x]),
             np.concatenate([np.where(sw, st.sw_ay, 0.0), plan.a_y]),
@@ -534,7 +571,11 @@ class LayerSwitcher:
         # staying would, or than the vertical floor of the protection zone
         keep = (opt_dmin >= np.minimum(stay_dmin[oc], sc.safety.vertical_min_m) - 1e-9) & ~worse
         keep &= possible
-        oc, ol, ai = oc[keep], ol[keep], ai[keep]
+        # switching later is never valued above switching now into the same layer (a
+        # deferral values a stay, it is not a plan to wait); ties go to now
+        opt_cost = self._not_below_now(opt_cost, oc, ol, od, keep)
+        oc, ol, ai, od = oc[keep], ol[keep], ai[keep], od[keep]
+        g_pos, g_vel = g_pos[keep], g_vel[keep]
         new_index = np.cumsum(keep) - 1
         both_kept = keep[ex_a] & keep[ex_b]
         exclusive = np.stack([new_index[ex_a[both_kept]], new_index[ex_b[both_kept]]], axis=1)
@@ -543,16 +584,78 @@ class LayerSwitcher:
         kept = keep[stay_o]
         stay_if = np.stack([new_index[stay_o[kept]], where[stay_c[kept]], where[stay_j[kept]]],
                            axis=1)
-        T, x_land = self.landing(st, ai, ol)
+        # landing points, a deferred one as where it would be had it landed with the
+        # others (both then fly the layer's speed: the gap is the same)
+        v_l = self.speeds[ol]
+        x_land = g_pos[:, 0] + 0.5 * (g_vel[:, 0] + v_l) * (plan.n_steps[keep] * self.dt)
+        later = od > 0
+        x_land[later] += ((g_vel[:, 0] - v_l) * od * self.dt)[later]
         t_pred = time.perf_counter() - t0
         dec = solve_assignment(
             n_cand=C, cand=cand, opt_c=oc, opt_l=ol, opt_land=x_land,
             opt_cost=opt_cost[keep], stay_cost=stay_cost, pairs_cc=pairs_cc,
-            exclusive=exclusive, requires=requires, stay_if=stay_if, land_sep_m=d_safe_of(self.speeds[ol], sc),
+            exclusive=exclusive, requires=requires, stay_if=stay_if, deferred=od > 0,
+            land_sep_m=d_safe_of(self.speeds[ol], sc),
             switch_cost_s=cfg.assignment_switch_cost_s,
             time_limit_s=cfg.assignment_time_limit_s)
         dec.extras["predict_s"] = t_pred
         return dec
+
+    def _defer_steps(self) -> list[int]:
+        """Delays [steps] of the assignment's deferred options: ``assignment_defer_s``,
+        none under a policy other than the gradient CPF (whose flight :meth:`flown`
+        predicts)."""
+        if self.cpf_policy != "gradient":
+            return []
+        return sorted({int(round(d / self.dt)) for d in self.cfg.assignment_defer_s} - {0})
+
+    def flown(self, st: SimState, n_steps: int) -> SimState:
+        """The state after ``n_steps`` steps if nobody starts a switch: the aircraft in a
+        layer under the gradient CPF (the simulator's fields, comfort filter and limits;
+        goals held where they are now), running switches along their plans and handed
+        back when done. A copy; ``st`` is not changed."""
+        from uamopt.control.cpf_gradient import (
+            CpfGradientPolicy,
+            evaluate_fields,
+            limit_acceleration,
+        )
+        from uamopt.physics.kinematics import double_integrator_step
+
+        sc, dt = self.sc, self.dt
+        s = st.copy()
+        policy = CpfGradientPolicy(sc)
+        for _ in range(n_steps):
+            ds = d_safe_of(s.vel[:, 0], sc)
+            fields = evaluate_fields(s.pos, s.vel, s.layer, s.in_layer, s.goal, sc, ds)
+            inl = s.in_layer
+            a = limit_acceleration(np.where(inl[:, None], policy(s, fields), 0.0), s.vel, dt,
+                                   self.a_max, sc.dynamics.v_max_mps)
+            sw = s.sw_state == SWITCHING
+            a = np.where(sw[:, None], self.accelerations(s), a)
+            a[~s.active] = 0.0
+            s.accel_prev = a.copy()
+            act = s.active
+            s.pos[act], s.vel[act] = double_integrator_step(s.pos[act], s.vel[act], a[act], dt)
+            s.step += 1
+            self.advance(s, 0.0)
+        return s
+
+    @staticmethod
+    def _not_below_now(cost: FloatA, oc: IntA, ol: IntA, od: IntA, keep: BoolA) -> FloatA:
+        """Option costs with every kept deferred option (``od > 0``) raised to at least
+        the cost of its candidate's kept option into the same layer now (``od == 0``)."""
+        out = cost.copy()
+        now = np.flatnonzero(keep & (od == 0))
+        later = np.flatnonzero(keep & (od > 0))
+        if now.size and later.size:
+            key_now = oc[now] * 1024 + ol[now]
+            order = np.argsort(key_now)
+            key_s = key_now[order]
+            key_l = oc[later] * 1024 + ol[later]
+            at = np.clip(np.searchsorted(key_s, key_l), 0, key_s.size - 1)
+            hit = key_s[at] == key_l
+            out[later[hit]] = np.maximum(out[later[hit]], cost[now[order[at[hit]]]])
+        return out
 
     def _competitors(self, st: SimState, q: IntA, cand: BoolA) -> IntA:
         """Number of competing requests among ``cand`` for each aircraft in ``q`` (self excluded)."""
@@ -601,6 +704,7 @@ class LayerSwitcher:
             events.append(dict(t_s=t_s, step=step, type="decision", policy="assignment",
                                n_candidates=int(dec.candidates.size),
                                n_switch=int(np.count_nonzero(dec.target >= 0)),
+                               n_deferred=int(dec.extras.get("n_deferred", 0)),
                                status=dec.status, solve_time_s=dec.solve_time_s,
                                predict_time_s=dec.extras["predict_s"],
                                milp_time_s=dec.extras["milp_s"],
