@@ -11,7 +11,7 @@ import pytest
 
 from uamopt.control.assignment import predict, solve_assignment
 from uamopt.scenario import Scenario
-from uamopt.sim import Simulator
+from uamopt.sim import Simulator, metrics
 
 
 def _instance(rng, C=5, link=1.0):
@@ -214,9 +214,9 @@ def _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, dt, horizon, every, su
     for k in range(n_steps):
         acc = []
         for i in range(m):
-            kk, n = plan_k[i] + k, plan_n[i]
-            a_x = ax[i] if kk < n else 0.0
-            a_y = 0.0 if kk >= n else ay[i] if kk < n // 2 else -ay[i] if kk >= n - n // 2 else 0.0
+            kk, n = plan_k[i] + k, plan_n[i]  # kk < 0: a plan that starts later
+            a_x = ax[i] if 0 <= kk < n else 0.0
+            a_y = 0.0 if not 0 <= kk < n else ay[i] if kk < n // 2 else -ay[i] if kk >= n - n // 2 else 0.0
             acc.append((a_x, a_y))
         for q in range(1, sub + 1):
             h = dt * q / sub
@@ -239,13 +239,18 @@ def _brute_predict(pos, vel, plan_k, plan_n, ax, ay, d_h, dt, horizon, every, su
     return {key: (c, d, true[key]) for key, (c, d) in out.items()}
 
 
-def test_predict_matches_hand_stepping():
+@pytest.mark.parametrize("delayed", [False, True])
+def test_predict_matches_hand_stepping(delayed):
+    """``delayed``: some plans start later (negative elapsed steps: the deferred options'
+    ghosts, which fly level until their delay is over)."""
     rng = np.random.default_rng(5)
     m = 14
     pos = np.stack([rng.uniform(0, 600, m), rng.choice([100.0, 200.0], m)], 1)
     vel = np.stack([np.where(pos[:, 1] > 150, 60.0, 45.0) + rng.uniform(-3, 3, m), np.zeros(m)], 1)
     plan_n = np.where(rng.random(m) < 0.4, 92, 0)
-    plan_k = np.where(plan_n > 0, rng.integers(0, 40, m), 0)
+    plan_k = np.where(plan_n > 0, rng.integers(-20 if delayed else 0, 40, m), 0)
+    if delayed:
+        assert np.any(plan_k < 0)
     ax = np.where(plan_n > 0, 1.6, 0.0)
     ay = np.where(pos[:, 1] > 150, -4.7, 4.7) * (plan_n > 0)
     d_h = rng.uniform(60, 115, m)
@@ -264,7 +269,7 @@ def test_predict_matches_hand_stepping():
         assert got[k][1] <= d_samples + 1e-9
         assert abs(got[k][1] - d_true) <= 4.7 * 0.25 ** 2 + 0.05
         between += d_true < d_samples - 1.0
-    assert between  # the case has passes the samples alone would miss
+    assert between or delayed  # the first case has passes the samples alone would miss
 
 
 def _predict_reference(pos, vel, active, plan_k, plan_n, plan_ax, plan_ay, d_h, *, dt,
@@ -463,26 +468,22 @@ def test_switching_command_writes_and_rejects(tmp_path):
     assert not bad.exists()
 
 
-def test_assignment_lands_clear_of_a_follower_whose_leader_leaves():
-    """Paper geometry, 5 per layer, seed 8 (docs/simulator.md): at t = 0 the MILP could
-    send leader 1 up and aircraft 6 down into 1's layer. Follower 0 (16.5 m behind 1) is
-    then pulled up from 45 to ~65 m/s towards the next aircraft ahead, so 6's landing
-    slot, free with 0 behind its current leader, closes (without the leader-departure
-    rule: landed 64 m in front of 0, inside its d_safe of 109 m: a 12.9 s conflict). Every
-    landing the policy makes must be clear of its new neighbours, and the follower's
-    flown displacement must be inside the reach the rule predicted for it."""
-    from uamopt.control.layer_switch import LayerSwitcher
-    from uamopt.fleet import SWITCHING, initial_state
-    from uamopt.physics.safety import effective_layers, layer_neighbours
-
-    sc = Scenario.model_validate({
-        "time": {"duration_s": 12.0}, "airspace": {"x_max_m": 4000.0},
-        "layer_switching": {"policy": "assignment", "assignment_time_limit_s": 10.0},
+def _seed8(duration_s: float, **ls):
+    """Paper geometry, 5 per layer, seed 8 (docs/simulator.md "Switching policies")."""
+    return Scenario.model_validate({
+        "time": {"duration_s": duration_s}, "airspace": {"x_max_m": 4000.0},
+        "layer_switching": {"policy": "assignment", "assignment_time_limit_s": 10.0, **ls},
         "aircraft": {"allow_start_in_conflict": True,
                      "generator": {"placement": "uniform", "range_m": [0.0, 2000.0],
                                    "n_per_layer": 5, "seed": 8}}})
-    log = Simulator(sc, planner="none", seed=8).run()
-    assert not log.events_of("assignment_fallback")
+
+
+def _assert_landings_clear(log) -> None:
+    """Every hand-back lands clear of its new neighbours: the one ahead at least the
+    lander's d_safe ahead, the one behind at least its own d_safe behind."""
+    from uamopt.fleet import SWITCHING
+    from uamopt.physics.safety import effective_layers, layer_neighbours
+
     landed = log.events_of("complete")
     assert landed
     for e in landed:
@@ -495,6 +496,26 @@ def test_assignment_lands_clear_of_a_follower_whose_leader_leaves():
             assert x[front[i]] - x[i] >= log.d_safe[k, i], e
         if rear[i] >= 0:
             assert x[i] - x[rear[i]] >= log.d_safe[k, rear[i]], e
+
+
+@pytest.mark.parametrize("defer_s", [(), (1.0,)])
+def test_assignment_lands_clear_of_a_follower_whose_leader_leaves(defer_s):
+    """Paper geometry, 5 per layer, seed 8 (docs/simulator.md): at t = 0 the MILP could
+    send leader 1 up and aircraft 7 down into 1's layer. Follower 0 (16.5 m behind 1) is
+    then pulled up from 45 to ~65 m/s towards the next aircraft ahead, so 7's landing
+    slot, free with 0 behind its current leader, closes (without the leader-departure
+    rule: 7 landed 100.2 m in front of 0, inside its d_safe of 109.3 m; before the MILP
+    by parts, with another tie, 6 landed 64 m in front of it: a 12.9 s conflict). With
+    and without deferred options, every landing the policy makes must be clear of its
+    new neighbours, and the follower's flown displacement must be inside the reach the
+    rule predicted for it."""
+    from uamopt.control.layer_switch import LayerSwitcher
+    from uamopt.fleet import initial_state
+
+    sc = _seed8(12.0, assignment_defer_s=defer_s)
+    log = Simulator(sc, planner="none", seed=8).run()
+    assert not log.events_of("assignment_fallback")
+    _assert_landings_clear(log)
     # the reach the rule used for follower 0 if leader 1 leaves covers what 0 flew
     # once 1 had left (the run's own flight from the same state, 9.2 s: a switch)
     st = initial_state(sc, 8)
@@ -510,3 +531,50 @@ def test_assignment_lands_clear_of_a_follower_whose_leader_leaves():
         moved = log.pos[K, 0, 0] - log.pos[0, 0, 0]
         assert lo[K, 0] - 1.0 <= moved <= hi[K, 0] + 1.0
         assert moved > hi0[K, 0] + 50.0  # beyond the reach behind its current leader
+
+
+def test_assignment_defers_to_keep_a_landing_slot_open():
+    """Seed 8 again, 30 s (docs/simulator.md "Switching policies"). Deciding about now
+    only, the MILP sends 1 up and 8 down at t = 0 (8 ends two conflicts, 9 one); 8's
+    landing then takes the slot 7 needs and 1's follower 0 speeds up behind the others,
+    so the pair 6-7 finds no free slot until 24.6 s (t_dur 28.3 s). With the deferred
+    options, 7 switching 1 s later is admissible if 9 goes down instead of 8 but not if
+    8 does, so the MILP sends 1 and 9 and 7 goes at 0.8 s: every conflict ends by 4.5 s,
+    at least 66 % below no switching. Deferred options are never started themselves."""
+    t_none = metrics.summary(Simulator(_seed8(30.0), planner="none", seed=8,
+                                       switching=False).run())["t_dur_ipr1_s"]
+    out = {}
+    for defer_s in ((), (1.0,)):
+        log = Simulator(_seed8(30.0, assignment_defer_s=defer_s), planner="none", seed=8).run()
+        assert not log.events_of("assignment_fallback")
+        _assert_landings_clear(log)
+        starts = log.events_of("start")
+        for e in log.events_of("decision"):  # only the switches of now start
+            assert e["n_switch"] == sum(s["step"] == e["step"] for s in starts)
+        first = log.events_of("decision")[0]
+        out[defer_s] = (metrics.summary(log)["t_dur_ipr1_s"], first["n_deferred"],
+                        sorted(s["aircraft"] for s in starts if s["step"] == 0))
+    assert out[(1.0,)][0] <= (1 - 0.66) * t_none < out[()][0]
+    assert out[(1.0,)][1] >= 1 and out[()][1] == 0
+    assert out[(1.0,)][2] != out[()][2]
+
+
+def test_chosen_deferred_options_are_reported_as_stays():
+    """Three candidates, pairs 0-1 and 1-2 in conflict (10 pair-s each). Now: 1 may leave
+    (12 s, ends both pairs) or 2 may (4 s, ends 1-2); later: 0 may leave (5 s), which
+    excludes 1's landing. Without the deferred option 1 goes (12.5 < 4.5 + 10); with it,
+    2 goes now and 0 stays now (4.5 + 5.5 = 10), reported as a stay and counted."""
+    kw = dict(n_cand=3, opt_c=np.array([1, 2, 0]), opt_l=np.array([1, 1, 1]),
+              opt_land=np.array([0.0, 1000.0, 2000.0]), opt_cost=np.array([12.0, 4.0, 5.0]),
+              stay_cost=np.zeros(3), pairs_cc=[(0, 1, 10.0), (1, 2, 10.0)],
+              exclusive=np.array([[0, 2]]), land_sep_m=np.full(3, 100.0),
+              switch_cost_s=0.5, time_limit_s=5.0)
+    without = {k: (v[:2] if k in ("opt_c", "opt_l", "opt_land", "opt_cost", "land_sep_m")
+                   else v) for k, v in kw.items()}
+    without["exclusive"] = np.zeros((0, 2), dtype=np.int64)
+    d = solve_assignment(**without)
+    assert d.target.tolist() == [-1, 1, -1] and d.extras["n_deferred"] == 0
+    for decompose in (True, False):
+        d = solve_assignment(**kw, deferred=np.array([False, False, True]), decompose=decompose)
+        assert d.ok and d.target.tolist() == [-1, -1, 1] and d.extras["n_deferred"] == 1
+        assert d.predicted_conflict_s == pytest.approx(9.0)

@@ -454,3 +454,38 @@ def test_gap_checked_sees_a_leader_starting_in_the_same_step() -> None:
     assert i in one_step(with_c=False)
     started = one_step(with_c=True)
     assert c0 in started and i not in started
+def test_flown_is_the_simulators_flight_without_new_switches() -> None:
+    """:meth:`LayerSwitcher.flown` (the state the deferred options are judged from) equals
+    the simulator's own flight with switching off, bit for bit: the CPF's fields, comfort
+    filter and limits, running switches along their plans and handed back when done."""
+    from uamopt.sim import Simulator
+
+    rng = np.random.default_rng(7)
+    sc, st, sw = _random_layers(rng, "assignment", 15, 3000.0, 6.0)
+    for i in rng.choice(st.n, 4, replace=False):  # running switches, one ends within k
+        st.target[i] = 3 - st.layer[i]
+        sw._start(st, np.array([i]), lambda *a, **k: None)
+        st.sw_k[i] = rng.integers(0, st.sw_n[i])
+    st.sw_k[i] = st.sw_n[i] - 5
+    k = 25
+    sc = sc.model_copy(update={"time": sc.time.model_copy(update={"duration_s": k * sc.time.dt_s})})
+    got = LayerSwitcher(sc).flown(st, k)
+    log = Simulator(sc, planner="none", switching=False, start=st).run()
+    np.testing.assert_array_equal(got.pos, log.pos[k])
+    np.testing.assert_array_equal(got.vel, log.vel[k])
+    np.testing.assert_array_equal(got.layer, log.layer[k])
+    assert got.layer[i] == 3 - st.layer[i] and got.sw_state[i] == IDLE  # handed back
+    assert st.sw_k[i] == st.sw_n[i] - 5  # the state itself is not changed
+
+
+def test_deferred_options_never_cost_less_than_switching_now() -> None:
+    """A kept deferred option's cost is raised to its candidate's kept option into the
+    same layer now; without such a now-option (or not kept) it keeps its own."""
+    oc = np.array([0, 0, 1, 0, 1, 2, 0])
+    ol = np.array([2, 1, 2, 2, 2, 1, 1])
+    od = np.array([0, 0, 0, 10, 10, 10, 10])
+    cost = np.array([5.0, 1.0, 2.0, 3.0, 7.0, 0.5, 4.0])
+    keep = np.array([True, False, True, True, True, True, True])
+    got = LayerSwitcher._not_below_now(cost, oc, ol, od, keep)
+    # (0, 2) later: 3 -> 5; (1, 2) later keeps 7 > 2; (2, 1) no now-option; (0, 1) now not kept
+    np.testing.assert_array_equal(got, [5.0, 1.0, 2.0, 5.0, 7.0, 0.5, 4.0])
