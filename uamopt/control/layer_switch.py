@@ -468,14 +468,21 @@ class LayerSwitcher:
         groups: list[tuple[int, SimState]] = [(0, st)]
         g_c, g_l, g_d, g_req, g_blk, g_dr, g_dj, g_dc = ([] for _ in range(8))
         base = 0
-        oc_k, ol_k = both_c[inside], both_l[inside]
+        tied_c, tied_l = both_c[inside], both_l[inside]
         for k in [0] + self._defer_steps():
+            oc_k, ol_k = tied_c, tied_l
             if k:
                 if not oc_k.size:
                     break
                 groups.append((k, self.flown(st, k)))
             s_k = groups[-1][1]
             r_k, b_k = self.arrival_blockers(s_k, cand[oc_k], ol_k)
+            if k:  # a deferred option blocked by a non-candidate is dropped at once
+                out = np.zeros(oc_k.size, dtype=bool)
+                out[r_k[(b_k < 0) | (where[np.maximum(b_k, 0)] < 0)]] = True
+                renum_k = np.cumsum(~out) - 1
+                r_k, b_k = renum_k[r_k[~out[r_k]]], b_k[~out[r_k]]
+                oc_k, ol_k = oc_k[~out], ol_k[~out]
             dr_k, dj_k, dc_k = self.departure_blockers(s_k, cand[oc_k], ol_k, gone)
             g_c.append(oc_k)
             g_l.append(ol_k)
@@ -490,7 +497,7 @@ class LayerSwitcher:
                 tied = np.zeros(oc_k.size, dtype=bool)
                 tied[r_k] = True
                 tied[dr_k] = True
-                oc_k, ol_k = oc_k[tied], ol_k[tied]
+                tied_c, tied_l = oc_k[tied], ol_k[tied]
         oc, ol, od = np.concatenate(g_c), np.concatenate(g_l), np.concatenate(g_d)
         req, blk = np.concatenate(g_req), np.concatenate(g_blk)
         dep_r, dep_j, dep_c = np.concatenate(g_dr), np.concatenate(g_dj), np.concatenate(g_dc)
