@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uamopt.control.planner import greedy_matching
+from uamopt.control.planner import _descending, greedy_matching
 
 
 def _sequential(a, b, score):
@@ -82,6 +82,26 @@ def test_rates_in_the_assignment_step_are_its_scores():
     assert np.array_equal(pl.rates(st), direct(), equal_nan=True)
     st.pos[pc[::5], 0] -= 2.0  # some carriers moved
     assert np.array_equal(pl.rates(st), direct(), equal_nan=True)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_descending_is_the_stable_order(seed):
+    """The greedy's order: decreasing score, ties (also -0.0 against 0.0) by lower index,
+    NaNs last in index order; distinct scores, ties, NaNs and infinities."""
+    rng = np.random.default_rng(seed)
+    for m in (0, 1, 2, 7, 500, 20_000):
+        for kind in ("distinct", "ties", "nan", "zeros"):
+            s = rng.normal(size=m)
+            if kind == "ties" and m:
+                s = np.round(s, 1)
+            if kind == "nan" and m:
+                s[rng.random(m) < 0.1] = np.nan
+                s[rng.random(m) < 0.05] = np.inf
+            if kind == "zeros" and m:
+                z = rng.random(m) < 0.5
+                s[z] = np.where(rng.random(int(z.sum())) < 0.5, 0.0, -0.0)
+            want = np.argsort(-s, kind="stable")
+            assert np.array_equal(_descending(s), want)
 
 
 def test_assignment_is_the_greedy_on_every_candidates_rate():

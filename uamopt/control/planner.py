@@ -98,6 +98,19 @@ FloatA = NDArray[np.float64]
 IntA = NDArray[np.int64]
 
 
+def _descending(score: FloatA) -> IntA:
+    """``np.argsort(-score, kind="stable")``: the order of decreasing score, ties by lower
+    index. Distinct scores have one order, which the unstable sort (4x faster on 20,000
+    floats) finds too; with a tie or a NaN (NaNs sort last, in an order of their own)
+    the stable sort decides."""
+    neg = -score
+    order = np.argsort(neg)
+    s = neg[order]
+    if s.size and (np.isnan(s[-1]) or np.any(s[1:] == s[:-1])):
+        order = np.argsort(neg, kind="stable")
+    return order
+
+
 def greedy_matching(a: IntA, b: IntA, score: FloatA, n: int) -> IntA:
     """The greedy matching of the candidate pairs ``(a[j], b[j])`` (ids < ``n``): pairs
     taken in decreasing ``score`` (ties: lower ``j`` first) while both ends are free.
@@ -109,7 +122,7 @@ def greedy_matching(a: IntA, b: IntA, score: FloatA, n: int) -> IntA:
     one round settles nearly every pair; the few left go through the sequential loop.
     """
     m = a.size
-    order = np.argsort(-score, kind="stable")
+    order = _descending(score)
     rank = np.empty(m, dtype=np.int64)
     rank[order] = np.arange(m)
     alive = np.ones(m, dtype=bool)
@@ -308,7 +321,9 @@ class Planner:
         # goals only for the current pairs; everyone else loses the goal field
         keep = (st.goal.copy(), st.goal_due.copy(), st.ref_t0.copy(), st.ref_x0.copy(),
                 st.ref_v0.copy())
-        cont_x = st.reference().at(t_s + self.horizon_s)[0] if self.reference_goals else None
+        plan_goals = self.backend is not None  # without a backend: the assignment only
+        cont_x = (st.reference().at(t_s + self.horizon_s)[0]
+                  if self.reference_goals and plan_goals else None)
         st.goal[:] = np.nan
         for a in (st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0):
             a[:] = np.nan
@@ -324,9 +339,7 @@ class Planner:
         slot = int(round(t_s / (self.sc.time.chi * self.sc.time.dt_s)))
         t_due = t_s + self.horizon_s
         eps = 1e-9
-        for i, k in zip(carriers, served, strict=False):
-            if self.backend is None:
-                continue
+        for i, k in zip(carriers, served, strict=False) if plan_goals else ():
             fixed = i == STATIONARY
             if (self.reference_goals and self._pair_of.get(int(k)) == int(i)
                     and keep[1][k] > t_s + eps and (fixed or keep[1][i] > t_s + eps)):
