@@ -412,8 +412,6 @@ def test_data_rate_series_sum_is_the_column_rate(res, L):
         col = ch.data_rate(None, ris, ac, p, "discrete", res, intf)
         ser = ch.data_rate(None, ris, ac, p, "discrete", res, intf, series_sum=True)
         assert np.max(np.abs(ser - col) / col) < 1e-12
-        lo, hi = ch.rate_bounds(None, ris, ac, p, "discrete", res, intf)
-        assert np.all((lo <= ser) & (ser <= hi))  # the bounds hold either evaluation
     for scheme, r in (("continuous", None), ("fixed", None), ("discrete", 2.5)):
         assert np.array_equal(ch.data_rate(None, ris, ac, p, scheme, r, series_sum=True),
                               ch.data_rate(None, ris, ac, p, scheme, r))
@@ -442,49 +440,6 @@ def test_link_budget_equals_the_column_form(spacing_over_lambda, L):
         assert np.allclose(got, ref, rtol=1e-13, atol=0)
         lb = ch.evaluate_link(None, ris, ac, p, scheme, res, intf)
         assert np.allclose(np.abs(lb.amplitude), np.abs(h), rtol=1e-13, atol=0)
-
-
-# ------------------------------------------------- bounds of the rounded scheme's rate
-@pytest.mark.parametrize("delta", RESOLUTIONS + [2 * np.pi, 2 * np.pi / 125])
-@pytest.mark.parametrize("n", [1, 2, 5, 64, 100])
-def test_rounded_sum_estimate_is_within_its_tolerance(delta, n):
-    """The table estimate of the progression sum is within ``tol n`` of
-    _rounded_progression_sum (the value data_rate uses) wherever it says ``ok``; rows at
-    quantiser ties are not ``ok``; and ``ok`` covers nearly everything else."""
-    rng = np.random.default_rng(n)
-    psi = np.concatenate([rng.uniform(-2.6 * np.pi, 2.6 * np.pi, 20_000),
-                          rng.normal(0.0, 1e-3, 2000), _ties(n, delta)])
-    s, ok, tol = ch._rounded_sum_estimate(psi, n, delta)
-    ref = ch._rounded_progression_sum(psi, n, delta)
-    assert tol < 3e-5
-    assert np.all(np.abs(s - ref)[ok] <= tol * n)
-    assert ok[:22_000].mean() > 0.99
-    # every row with a column at a tie (or one ulp off) is left to the exact evaluation
-    if n > 1:
-        y = -_ties(n, delta) / delta
-        at_tie = np.abs((y[:, None] * np.arange(1, n)) % 1.0 - 0.5).min(axis=1) < 1e-12
-        assert at_tie.sum() > 10 and not np.any(ok[22_000:][at_tie])
-
-
-def test_rounded_sum_estimate_needs_uniform_levels():
-    assert ch._rounded_sum_estimate(np.zeros(3), 64, 2.5) is None  # 2 pi / 2.5 not whole
-
-
-@pytest.mark.parametrize("res", [np.pi, np.pi / 3, np.pi / 12])
-@pytest.mark.parametrize("L", [16, 4096])
-def test_rate_bounds_hold_the_rate(res, L):
-    p = ChannelParams(n_elements=L)
-    rng = np.random.default_rng(L)
-    ris, ac = _random_geometries(rng, 3000, far=False)
-    for intf in (None, Interferer()):
-        lo, hi = ch.rate_bounds(None, ris, ac, p, "discrete", res, intf)
-        rate = ch.data_rate(None, ris, ac, p, "discrete", res, intf)
-        assert lo.shape == hi.shape == rate.shape
-        assert np.all((lo <= rate) & (rate <= hi))
-        fin = np.isfinite(lo) & np.isfinite(hi)
-        assert fin.mean() > 0.99 and np.max((hi - lo)[fin] / rate[fin]) < 1e-3
-    assert ch.rate_bounds(None, ris, ac, p, "continuous") is None
-    assert ch.rate_bounds(None, ris, ac, p, "discrete", 2.5) is None
 
 
 def test_data_rate_of_a_subset_is_the_batchs_bit_for_bit():

@@ -109,7 +109,6 @@ __all__ = [
     "interference_power",
     "evaluate_link",
     "data_rate",
-    "rate_bounds",
     "rate_timeseries",
 ]
 
@@ -621,17 +620,8 @@ def _powers(z: np.ndarray, k: int) -> np.ndarray:
     return out.T
 
 # ---------------------------------------------------------------------------------
-# rigorous bounds of the rounded scheme's rate without its columns (the assignment's
-# candidates: only the pairs whose order the bounds leave open are evaluated)
+# the rounded scheme's progression sum by a series (the simulator's per-step rates)
 # ---------------------------------------------------------------------------------
-#: Taylor terms of :func:`_rounded_sum_estimate`: the rest is below ``n 2^-K / K!``
-#: (2.2e-5 n for K = 6): bounds about 1e-4 wide, which leave the order of hardly any two
-#: candidates of the assignment open (their rates differ by more than 1e-3 but for a few
-#: in 10^4).
-_ESTIMATE_TERMS = 6
-#: Allowance for the round-off of the estimate and of :func:`_rounded_progression_sum`
-#: (both within about 1e-13 n of the exact sum), per column.
-_ESTIMATE_ROUNDOFF = 1e-10
 #: Taylor terms and interval half-width (``rho``, the largest ``Delta |f - f_c| (n - 1)``)
 #: of :func:`_rounded_sum_series`: the rest is below ``n rho^K / K!`` = 2.6e-16 n, under
 #: the round-off of the column sum itself.
@@ -640,8 +630,7 @@ _SERIES_RHO = 0.125
 
 
 @functools.lru_cache(maxsize=16)
-def _rounded_sum_table(n_columns: int, resolution_rad: float, terms: int = _ESTIMATE_TERMS,
-                       rho_max: float = 0.5):
+def _rounded_sum_table(n_columns: int, resolution_rad: float, terms: int, rho_max: float):
     r"""Taylor coefficients of ``S(f) = sum_u exp(j Delta (round(f u) - f u))`` on the
     intervals of ``f`` in ``[0, 1/2]`` between its break points (where some ``f u`` is a
     half-integer, :func:`_half_fractions`), cut so that ``Delta |f - f_c| (n - 1) <=
@@ -677,29 +666,7 @@ def _rounded_sum_table(n_columns: int, resolution_rad: float, terms: int = _ESTI
     return edges, centres, re, im, grid, rho
 
 
-def _rounded_sum_estimate(psi, n_columns: int, resolution_rad: float):
-    """``(estimate, ok, tol)`` of :func:`_rounded_progression_sum` per row: where ``ok``,
-    the estimate is within ``tol * n`` of it (the Taylor rest and a round-off allowance;
-    ``tol <= 2.3e-5``, less for fine resolutions). Rows within 1e-9 of an edge of
-    :func:`_rounded_sum_table` (every quantiser tie is one; there the quantiser's
-    round-off decides the levels) are not ``ok``. None when the levels are not uniform
-    (``2 pi / Delta`` not an integer).
-
-    With ``y = -psi / Delta = p + f`` (``p`` the nearest integer) the sum is
-    ``sum_u exp(j Delta (round(f u) - f u))``: a function of ``|f|`` in ``[0, 1/2]``
-    (conjugated for ``f < 0``), evaluated from the table (about a dozen terms per row
-    instead of ``n`` columns)."""
-    got = _table_series(psi, n_columns, resolution_rad, _ESTIMATE_TERMS, 0.5)
-    if got is None:
-        return None
-    s, ok, rho = got
-    k = _ESTIMATE_TERMS  # the rest: sum_{i >= k} rho^i / i! per column
-    tol = rho ** k / math.factorial(k) / (1.0 - rho / (k + 1)) + _ESTIMATE_ROUNDOFF
-    return s, ok, tol
-
-
-def _table_series(psi, n_columns: int, resolution_rad: float, terms: int, rho_max: float,
-                  reduce_exactly: bool = False):
+def _table_series(psi, n_columns: int, resolution_rad: float, terms: int, rho_max: float):
     """``(S, ok, rho)``: the series of :func:`_rounded_sum_table` (``terms`` terms,
     intervals of half-width ``rho_max``) evaluated per row of ``psi`` (flattened), where
     ``ok`` (rows further than 1e-9 from an edge of the table, and finite), and rho, the
@@ -718,20 +685,17 @@ def _table_series(psi, n_columns: int, resolution_rad: float, terms: int, rho_ma
     j += a >= edges[j + 1]  # the one edge a cell may hold
     j = np.minimum(j, centres.size - 1)
     ok = (np.minimum(a - edges[j], edges[j + 1] - a) > 1e-9) & np.isfinite(flat)
-    if reduce_exactly:
-        # x = Delta* (f_c - |f*|) with f* = y* - p, y* = -psi / Delta* and Delta* = 2 pi / M
-        # the real level step: psi + p Delta* in three parts (Cody-Waite), the first
-        # product exact and the first sum exact (Sterbenz), so the reduced step is good
-        # to an ulp; Delta f_c from the table is rounded once
-        d_a, d_b, d_c = _level_step_parts(_n_levels(delta))
-        p = np.rint(y)
-        g = flat + p * d_a
-        g += p * d_b
-        g += p * d_c
-        x = np.abs(g)
-        np.subtract(delta * centres[j], x, out=x)
-    else:
-        x = -delta * (a - centres[j])
+    # x = Delta* (f_c - |f*|) with f* = y* - p, y* = -psi / Delta* and Delta* = 2 pi / M
+    # the real level step: psi + p Delta* in three parts (Cody-Waite), the first
+    # product exact and the first sum exact (Sterbenz), so the reduced step is good
+    # to an ulp; Delta f_c from the table is rounded once
+    d_a, d_b, d_c = _level_step_parts(_n_levels(delta))
+    p = np.rint(y)
+    g = flat + p * d_a
+    g += p * d_b
+    g += p * d_c
+    x = np.abs(g)
+    np.subtract(delta * centres[j], x, out=x)
     re, im = c_re[-1][j], c_im[-1][j]
     for k in range(c_re.shape[0] - 2, -1, -1):  # Horner in j x (tables small: in cache)
         re, im = c_re[k][j] - x * im, c_im[k][j] + x * re
@@ -766,7 +730,7 @@ def _rounded_sum_series(psi, n_columns: int, resolution_rad: float) -> np.ndarra
     own values. Each row's value depends on that row alone (a subset gives the same
     values)."""
     psi = np.asarray(psi, dtype=float)
-    got = _table_series(psi, n_columns, resolution_rad, _SERIES_TERMS, _SERIES_RHO, True)
+    got = _table_series(psi, n_columns, resolution_rad, _SERIES_TERMS, _SERIES_RHO)
     if got is None:
         return _rounded_progression_sum(psi, n_columns, resolution_rad)
     s, ok, _ = got
@@ -774,41 +738,6 @@ def _rounded_sum_series(psi, n_columns: int, resolution_rad: float) -> np.ndarra
     if redo.size:
         s[redo] = _rounded_progression_sum(psi.reshape(-1)[redo], n_columns, resolution_rad)
     return s.reshape(psi.shape)
-
-
-def rate_bounds(bs, ris, ac_k, params: ChannelParams, scheme: str,
-                resolution_rad: float | None = None,
-                interference: Interferer | None = None) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(lo, hi)`` [bit/s] with ``lo <= data_rate(...) <= hi`` per sample, for the
-    ``discrete`` scheme, at a fraction of :func:`data_rate`'s cost (no columns):
-    intervals about 1e-4 wide (relative), ``(-inf, inf)`` for samples next to a quantiser
-    tie. None for other schemes (or non-uniform levels): evaluate them.
-
-    The RIS term is ``sqrt(L) |a| S`` with ``S`` known within ``tol sqrt(L)``
-    (:func:`_rounded_sum_estimate`), so ``|h|`` is known within ``L |a| tol``; the rate
-    is increasing in ``|h|``; a relative 1e-12 covers the round-off of the rate's own
-    evaluation."""
-    if scheme != "discrete" or resolution_rad is None:
-        return None
-    g = _Geometry.of(bs, ris, ac_k, params)
-    n = params.n_columns
-    est = _rounded_sum_estimate(g.psi, n, resolution_rad)
-    if est is None:
-        return None
-    s, ok, tol = est
-    amp = n * g.mag.reshape(-1)
-    h = np.abs(g.c.reshape(-1) + amp * s)
-    slack = amp * (n * tol)
-    interf = np.broadcast_to(interference_power(ris, ac_k, params, interference),
-                             g.psi.shape).reshape(-1)
-    scale = params.tx_power_w / (params.noise_power_w + interf)
-
-    def rate(hh: np.ndarray) -> np.ndarray:
-        return params.bandwidth_hz * np.log1p(hh * hh * scale) / np.log(2.0)
-
-    lo = np.where(ok, rate(np.maximum(h - slack, 0.0)) * (1.0 - 1e-12), -np.inf)
-    hi = np.where(ok, rate(h + slack) * (1.0 + 1e-12), np.inf)
-    return lo.reshape(g.psi.shape), hi.reshape(g.psi.shape)
 
 
 def fixed_phases(shape_or_terms, params: ChannelParams) -> np.ndarray:
