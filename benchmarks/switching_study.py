@@ -1,7 +1,8 @@
 """Layer-switching policies on the paper's Fig. 13 geometry: the table of docs/simulator.md.
 
     python benchmarks/switching_study.py [--sizes 5,20,30,50] [--seeds 10] [--duration 30]
-        [--planner none] [--workers 2] [--policies none,...] [--out out/switching-study]
+        [--planner none] [--workers 2] [--policies none,...] [--defer-s 1.0]
+        [--out out/switching-study]
 
 Instances: ``n`` aircraft per layer (low and high) placed uniformly in [0, 2000] m
 (``aircraft.generator.placement = "uniform"``, generator seed = run seed), starting in
@@ -12,7 +13,9 @@ leaves within 30 s; gradient policy; simulator seed = run seed. Policies: no swi
 The assignment MILP gets :data:`STUDY_TIME_LIMIT_S` (the schema's largest) instead of the
 interactive default (50 ms): a decision that times out falls back to Alg. 3, and on a
 loaded machine the 50 ms bind, so the table would measure the load, not the model. The
-fallbacks that remain are counted in the table (``fallbacks``).
+fallbacks that remain are counted in the table (``fallbacks``). ``--defer-s`` sets the
+assignment's ``assignment_defer_s`` (comma-separated delays [s], ``""`` for none: decide
+about now only; default the schema's), to see what the deferred options change.
 
 Per (n, policy) over the seeds: t_dur(IPR=1) (max and median over seeds), total conflict
 time (mean), the smallest 3-D separation (min over seeds; overall and during manoeuvres),
@@ -35,15 +38,17 @@ POLICIES = ("none", "paper-text", "paper-listing", "gap-checked", "assignment")
 STUDY_TIME_LIMIT_S = 10.0
 
 
-def scenario(n: int, seed: int, policy: str, duration_s: float):
+def scenario(n: int, seed: int, policy: str, duration_s: float,
+             defer_s: tuple[float, ...] | None = None):
     from uamopt.scenario import Scenario
 
+    defer = {} if defer_s is None else {"assignment_defer_s": defer_s}
     return Scenario.model_validate({
         "time": {"duration_s": duration_s},
         "airspace": {"x_max_m": 4000.0},
         "layer_switching": {"enabled": policy != "none",
                             "policy": "paper-text" if policy == "none" else policy,
-                            "assignment_time_limit_s": STUDY_TIME_LIMIT_S},
+                            "assignment_time_limit_s": STUDY_TIME_LIMIT_S, **defer},
         "aircraft": {"allow_start_in_conflict": True,
                      "generator": {"placement": "uniform", "range_m": [0.0, 2000.0],
                                    "n_per_layer": n, "seed": seed}}})
@@ -66,10 +71,10 @@ def event_episodes(log) -> list[tuple[int, int, int]]:
 
 
 def run_one(args) -> dict:
-    n, seed, policy, duration_s, planner = args
+    n, seed, policy, duration_s, planner, defer_s = args
     from uamopt.sim import Simulator, metrics
 
-    sc = scenario(n, seed, policy, duration_s)
+    sc = scenario(n, seed, policy, duration_s, defer_s)
     log = Simulator(sc, planner=planner, seed=seed).run()
     m = metrics.summary(log)
     codes = metrics.trace_conflicts(log.pos, log.vel, log.active, log.d_safe,
@@ -127,15 +132,24 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--policies", default=",".join(POLICIES),
                     help="comma-separated subset of " + ", ".join(POLICIES))
+    ap.add_argument("--defer-s", default=None,
+                    help="assignment_defer_s, comma-separated [s]; '' for none (default: schema's)")
     ap.add_argument("--out", default="out/switching-study")
     a = ap.parse_args()
+    try:
+        defer_s = None if a.defer_s is None else tuple(
+            float(x) for x in a.defer_s.split(",") if x.strip())
+        scenario(5, 0, "assignment", a.duration, defer_s)  # checks the delays
+    except ValueError as e:  # pydantic's ValidationError is one
+        errs = getattr(e, "errors", None)
+        ap.error(f"--defer-s: {a.defer_s!r}: {errs()[0]['msg'] if errs else e}")
     policies = a.policies.split(",")
     unknown = sorted(set(policies) - set(POLICIES))
     if unknown:
         ap.error(f"--policies: unknown {', '.join(unknown)} (choose from {', '.join(POLICIES)})")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(n, s, p, a.duration, a.planner) for n in map(int, a.sizes.split(","))
+    jobs = [(n, s, p, a.duration, a.planner, defer_s) for n in map(int, a.sizes.split(","))
             for s in range(a.seeds) for p in POLICIES if p in policies]
     with ProcessPoolExecutor(a.workers) as ex:
         runs = list(ex.map(run_one, jobs))
