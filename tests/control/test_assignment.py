@@ -578,3 +578,26 @@ def test_chosen_deferred_options_are_reported_as_stays():
         d = solve_assignment(**kw, deferred=np.array([False, False, True]), decompose=decompose)
         assert d.ok and d.target.tolist() == [-1, -1, 1] and d.extras["n_deferred"] == 1
         assert d.predicted_conflict_s == pytest.approx(9.0)
+
+
+def test_a_deferred_choice_stays_now_for_the_options_that_need_it_gone():
+    """Candidate 0's switch now needs 1 to leave (requires), candidate 2's is free only
+    while member 1 leaves (stay_if with j = 1, c = 3); 1 has only a deferred option. A
+    deferred choice stays now, so neither may be taken with it: without the exclusion the
+    cheap choice would be 0, 2 and 1's deferral (1 still in its layer)."""
+    kw = dict(n_cand=4, opt_c=np.array([0, 2, 1]), opt_l=np.array([2, 2, 2]),
+              opt_land=np.array([0.0, 1000.0, 2000.0]), opt_cost=np.array([0.0, 0.0, 0.0]),
+              stay_cost=np.array([10.0, 0.0, 10.0, 0.0]), pairs_cc=[(0, 1, 10.0)],
+              exclusive=np.zeros((0, 2), dtype=np.int64), land_sep_m=np.full(3, 100.0),
+              requires=np.array([[0, 1]]), stay_if=np.array([[1, 3, 1]]),
+              switch_cost_s=0.5, time_limit_s=5.0)
+    for decompose in (True, False):
+        d = solve_assignment(**kw, deferred=np.array([False, False, True]), decompose=decompose)
+        assert d.ok
+        on = d.target >= 0
+        if d.extras["n_deferred"]:  # 1 stays now: nobody who needs it gone switches
+            assert not on[0] and not on[2]
+        assert not (on[0] and d.extras["n_deferred"])
+    # the same with 1's option a switch now: 0 and 2 may go with it
+    d = solve_assignment(**kw, deferred=np.array([False, False, False]))
+    assert d.target.tolist() == [2, 2, 2, -1]

@@ -478,14 +478,13 @@ def test_flown_is_the_simulators_flight_without_new_switches() -> None:
     assert st.sw_k[i] == st.sw_n[i] - 5  # the state itself is not changed
 
 
-def test_deferred_options_never_cost_less_than_switching_now() -> None:
-    """A kept deferred option's cost is raised to its candidate's kept option into the
-    same layer now; without such a now-option (or not kept) it keeps its own."""
+def test_deferred_options_only_where_switching_now_is_not_possible() -> None:
+    """A deferred option (od > 0) is superseded by an option of its candidate into the same
+    layer now that can be taken; one into another layer, or one that cannot, does not."""
     oc = np.array([0, 0, 1, 0, 1, 2, 0])
     ol = np.array([2, 1, 2, 2, 2, 1, 1])
     od = np.array([0, 0, 0, 10, 10, 10, 10])
-    cost = np.array([5.0, 1.0, 2.0, 3.0, 7.0, 0.5, 4.0])
-    keep = np.array([True, False, True, True, True, True, True])
-    got = LayerSwitcher._not_below_now(cost, oc, ol, od, keep)
-    # (0, 2) later: 3 -> 5; (1, 2) later keeps 7 > 2; (2, 1) no now-option; (0, 1) now not kept
-    np.testing.assert_array_equal(got, [5.0, 1.0, 2.0, 5.0, 7.0, 0.5, 4.0])
+    now_ok = np.array([True, False, True, True, True, True, True])
+    got = LayerSwitcher._superseded(oc, ol, od, now_ok)
+    # (0, 2) and (1, 2) later: superseded; (2, 1): no option now; (0, 1): now not possible
+    np.testing.assert_array_equal(got, [False, False, False, True, True, False, False])

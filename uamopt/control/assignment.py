@@ -431,13 +431,20 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
             a, b = a[near], b[near]
             close = opt_land[b] - opt_land[a] < np.maximum(land_sep_m[a], land_sep_m[b])
             ex = np.concatenate([ex, np.stack([a[close], b[close]], axis=1)])
-    if ex.size:  # s_a + s_b <= 1, once per pair, not within one candidate
-        ex = np.unique(np.sort(ex, axis=1), axis=0)
-        ex = ex[opt_c[ex[:, 0]] != opt_c[ex[:, 1]]]
     rq = np.zeros((0, 2), dtype=np.int64) if requires is None else \
         np.asarray(requires, dtype=np.int64).reshape(-1, 2)
     sq = np.zeros((0, 3), dtype=np.int64) if stay_if is None else \
         np.asarray(stay_if, dtype=np.int64).reshape(-1, 3)
+    if deferred is not None and np.any(deferred):
+        # a candidate on a deferred option stays now: an option that needs it to leave
+        # (requires), or that is free only while a member j leaves (stay_if with j),
+        # excludes its deferred options (for stay_if's c, s_o <= z_c excludes them already)
+        ex = np.concatenate([ex, _with_deferred(rq[:, 0], rq[:, 1], opt_c, deferred),
+                             _with_deferred(sq[sq[:, 2] >= 0, 0], sq[sq[:, 2] >= 0, 2], opt_c,
+                                            deferred)])
+    if ex.size:  # s_a + s_b <= 1, once per pair, not within one candidate
+        ex = np.unique(np.sort(ex, axis=1), axis=0)
+        ex = ex[opt_c[ex[:, 0]] != opt_c[ex[:, 1]]]
     n_rows = C + P + ex.shape[0] + rq.shape[0] + sq.shape[0]
     x = np.zeros(nv)
     t1 = time.perf_counter()
@@ -467,6 +474,19 @@ def solve_assignment(*, n_cand: int, opt_c: IntA, opt_l: IntA, opt_land: FloatA,
                     predicted_stay_s=stay_total, n_vars=nv, n_constraints=n_rows,
                     extras=dict(build_s=t1 - t0, milp_s=elapsed - (t1 - t0),
                                 n_deferred=n_deferred, **parts))
+
+
+def _with_deferred(opt: IntA, who: IntA, opt_c: IntA, deferred) -> IntA:
+    """``[K, 2]`` option pairs ``(opt[r], d)`` for every deferred option ``d`` of candidate
+    ``who[r]``."""
+    dl = np.flatnonzero(np.asarray(deferred, dtype=bool))
+    dc = opt_c[dl]
+    order = np.argsort(dc, kind="stable")
+    dl, dc = dl[order], dc[order]
+    lo = np.searchsorted(dc, who, side="left")
+    cnt = np.searchsorted(dc, who, side="right") - lo
+    at = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
+    return np.stack([np.repeat(opt, cnt), dl[at]], axis=1).astype(np.int64)
 
 
 def _solve_by_parts(x: FloatA, stay_cost: FloatA, opt_c: IntA, cost_s: FloatA, ci: IntA,

@@ -578,9 +578,15 @@ class LayerSwitcher:
         # staying would, or than the vertical floor of the protection zone
         keep = (opt_dmin >= np.minimum(stay_dmin[oc], sc.safety.vertical_min_m) - 1e-9) & ~worse
         keep &= possible
-        # switching later is never valued above switching now into the same layer (a
-        # deferral values a stay, it is not a plan to wait); ties go to now
-        opt_cost = self._not_below_now(opt_cost, oc, ol, od, keep)
+        # a deferred option only where its candidate cannot switch into that layer now:
+        # the now-option is not kept, or it needs a blocker to leave that must also stay
+        # (a neighbour of a member that stays for sure: no option of its own)
+        now_ok = keep & (od == 0)
+        has_opt = np.bincount(oc[keep], minlength=C) > 0
+        j_c = where[stay_j]
+        sure = (j_c < 0) | ~has_opt[np.maximum(j_c, 0)]
+        now_ok[stay_o[sure & np.isin(stay_o * n + stay_c, need_o * n + need_j)]] = False
+        keep &= ~self._superseded(oc, ol, od, now_ok)
         oc, ol, ai, od = oc[keep], ol[keep], ai[keep], od[keep]
         g_pos, g_vel = g_pos[keep], g_vel[keep]
         new_index = np.cumsum(keep) - 1
@@ -648,21 +654,11 @@ class LayerSwitcher:
         return s
 
     @staticmethod
-    def _not_below_now(cost: FloatA, oc: IntA, ol: IntA, od: IntA, keep: BoolA) -> FloatA:
-        """Option costs with every kept deferred option (``od > 0``) raised to at least
-        the cost of its candidate's kept option into the same layer now (``od == 0``)."""
-        out = cost.copy()
-        now = np.flatnonzero(keep & (od == 0))
-        later = np.flatnonzero(keep & (od > 0))
-        if now.size and later.size:
-            key_now = oc[now] * 1024 + ol[now]
-            order = np.argsort(key_now)
-            key_s = key_now[order]
-            key_l = oc[later] * 1024 + ol[later]
-            at = np.clip(np.searchsorted(key_s, key_l), 0, key_s.size - 1)
-            hit = key_s[at] == key_l
-            out[later[hit]] = np.maximum(out[later[hit]], cost[now[order[at[hit]]]])
-        return out
+    def _superseded(oc: IntA, ol: IntA, od: IntA, now_ok: BoolA) -> BoolA:
+        """Deferred options (``od > 0``) whose candidate ``oc`` has an option into the same
+        layer ``ol`` now that ``now_ok`` says it can take."""
+        key = oc * 1024 + ol
+        return (od > 0) & np.isin(key, key[now_ok & (od == 0)])
 
     def _competitors(self, st: SimState, q: IntA, cand: BoolA) -> IntA:
         """Number of competing requests among ``cand`` for each aircraft in ``q`` (self excluded)."""
