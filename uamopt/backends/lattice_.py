@@ -158,10 +158,13 @@ def _table_list(model: Any, a: float, b: float) -> tuple[list[float], float] | N
         hi_l.append(hi)
         st_l.append((a0[loc] + per * s2) * c * inv_w2)  # sum_u n_u w_u / W2, the sum exact
     lo_l[0], hi_l[-1] = a, b
-    cand = np.array(lo_l + hi_l + [min(max(v, lo), hi) for v, lo, hi in zip(st_l, lo_l, hi_l)])
-    f = model.objective_of_j(cand)
-    fmin = float(f.min())
-    return _distinct_list(cand[f <= fmin * (1 + 1e-12) + 1e-300].tolist()), fmin
+    cl = lo_l + hi_l + [min(max(v, lo), hi) for v, lo, hi in zip(st_l, lo_l, hi_l)]
+    fl = model.objective_of_j(np.array(cl)).tolist()
+    fmin = min(fl)
+    if not all(v == v for v in fl):  # np.min's NaN, and no candidate passes below
+        return [], math.nan
+    thr = fmin * (1 + 1e-12) + 1e-300
+    return _distinct_list([c for c, v in zip(cl, fl) if v <= thr]), fmin
 
 
 def _distinct_list(sel: list[float]) -> list[float]:

@@ -75,6 +75,8 @@ def known_settings(defaults: Mapping[str, Any],
     """``defaults`` overridden by ``settings``; a name not in ``defaults`` is an
     InputError (field ``settings.NAME``)."""
     s = {**defaults, **(settings or {})}
+    if len(s) == len(defaults):  # every name is a default's (the usual case, no sets)
+        return s
     unknown = sorted(set(s) - set(defaults))
     if unknown:
         raise InputError(f"unknown setting (known: {', '.join(sorted(defaults))})",
