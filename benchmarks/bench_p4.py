@@ -3,8 +3,9 @@
 The RIS carrier (low layer, 45 m/s) and the served aircraft (high layer, 60 m/s) fly
 at their layer speeds; at every large-time-scale slot (chi * dt = 0.5 s) a P4 is built
 from their current positions and solved by each backend with its default profile.
-Every backend solves each slot ``--repeat`` times in a row and the fastest solve is
-its time for the slot (CPU time, ``time.process_time``: a sub-millisecond call on a
+Every backend solves each slot ``--repeat`` times in a row, each time on a freshly built
+model (built untimed: in the loop a slot's model is solved once, so nothing a model
+caches may carry over), and the fastest solve is its time for the slot (CPU time, ``time.process_time``: a sub-millisecond call on a
 shared machine is often preempted, and the minimum filters out the rest; in a row, so
 that no backend runs on the caches another one, e.g. IPOPT's 30 ms, has just evicted;
 slot by slot, so that a change of the machine's load hits every backend alike).
@@ -56,11 +57,13 @@ def fly(sc, a: argparse.Namespace) -> dict:
     out: dict = {"t": {n: [] for n in NAMES}, "f": {n: [] for n in NAMES}, "path": [],
                  "settings": settings, "horizon": hz}
     for _ in range(a.slots):
-        m = P4Model.from_positions(sc, (x_r, 100.0), (x_a, 200.0), hz, ris_vel=45.0,
-                                   ac_vel=60.0)
+        where = ((x_r, 100.0), (x_a, 200.0), hz)
         for n in NAMES:
             best = math.inf
             for _ in range(max(1, a.repeat)):
+                # a fresh model per solve (built untimed): in the loop every slot's model
+                # is solved once, so a backend must not profit from what a model caches
+                m = P4Model.from_positions(sc, *where, ris_vel=45.0, ac_vel=60.0)
                 t0 = time.process_time()
                 res = solvers[n].solve(m, settings[n])
                 best = min(best, time.process_time() - t0)
