@@ -93,6 +93,9 @@ __all__ = ["trigger_probability", "count_within", "LayerSwitcher"]
 FloatA = NDArray[np.float64]
 IntA = NDArray[np.int64]
 BoolA = NDArray[np.bool_]
+#: Possible neighbours of :meth:`LayerSwitcher._possible_neighbours`, one side:
+#: ``(owner, neighbour, start)``.
+Chains = tuple[IntA, IntA, IntA]
 
 
 def trigger_probability(front_c: BoolA, rear_c: BoolA, p_ls: float, rule: str = "text") -> FloatA:
@@ -279,8 +282,9 @@ class LayerSwitcher:
             out_j.append(src[j[hit]])
         return np.concatenate(out_r), np.concatenate(out_j)
 
-    def departure_blockers(self, st: SimState, idx: IntA, tgt: IntA,
-                           gone: BoolA) -> tuple[IntA, IntA, IntA]:
+    def departure_blockers(self, st: SimState, idx: IntA, tgt: IntA, gone: BoolA,
+                           blockers: tuple[IntA, IntA] | None = None
+                           ) -> tuple[IntA, IntA, IntA]:
         """Leader-departure rule (``assignment``, docs/assumptions.md A24): landing slots
         free by :meth:`arrival_blockers` that a member of the target layer may take if
         one of its same-layer neighbours in ``gone`` leaves in the same decision.
@@ -294,11 +298,13 @@ class LayerSwitcher:
         just behind it) stays in its layer. Requiring every such neighbour to stay is
         sufficient: then the member's neighbours, hence its reach, are those the slot was
         judged free with. The widened reach covers every subset of ``gone`` leaving, so a
-        pair not returned is free whoever leaves."""
+        pair not returned is free whoever leaves.
+
+        ``blockers``: :meth:`arrival_blockers` of ``(st, idx, tgt)`` if the caller has it."""
         e = np.zeros(0, dtype=np.int64)
         if not np.any(gone):
             return e, e.copy(), e.copy()
-        r0, j0 = self.arrival_blockers(st, idx, tgt)
+        r0, j0 = blockers if blockers is not None else self.arrival_blockers(st, idx, tgt)
         r1, j1 = self.arrival_blockers(st, idx, tgt, gone)
         m = st.n + 1  # pair codes; blocker -1 (a running switch) is never widened
         keep = (j1 >= 0) & ~np.isin(r1 * m + j1 + 1, r0 * m + j0 + 1)
@@ -313,28 +319,48 @@ class LayerSwitcher:
             out_c.append(nb[hit])
         return np.concatenate(out_r), np.concatenate(out_j), np.concatenate(out_c)
 
-    def _possible_neighbours(self, st: SimState, gone: BoolA | None
-                             ) -> tuple[list[tuple[IntA, BoolA]], list[tuple[IntA, BoolA]]]:
-        """Same-layer neighbours each aircraft may have once any of ``gone`` has left,
-        ahead and behind, per level: the current one, then, where it is in ``gone``, the
-        next one along (-1: nobody), each with the mask of the aircraft it is one for.
-        Without ``gone``: the current neighbours only."""
+    def _possible_neighbours(self, st: SimState, gone: BoolA | None) -> tuple[Chains, Chains]:
+        """Same-layer neighbours each aircraft may have once any of ``gone`` has left, ahead
+        and behind: the current one, then, while it is in ``gone``, the next one along
+        (-1: nobody). Without ``gone``: the current neighbours only.
+
+        Returned per side as :data:`Chains` ``(owner, neighbour, start)``: the pairs grouped
+        by owner in index order, every aircraft owning at least one (its current
+        neighbour, maybe -1), ``start[i]`` the first pair of aircraft ``i``. Computed
+        without a loop: in the order of :func:`~uamopt.physics.safety.layer_neighbours`
+        (layer, x, index), with a sentinel "nobody" at both ends of each layer, the chain
+        of an aircraft runs to the next position that is not in ``gone`` (or a sentinel)."""
+        n = st.n
+        if n == 0:
+            e = np.zeros(0, dtype=np.int64)
+            return (e, e, e), (e, e, e)
         key = effective_layers(st.layer, st.in_layer)
+        order = np.lexsort((st.pos[:, 0], key))  # as layer_neighbours: index breaks ties
+        group = np.concatenate([[0], np.cumsum(key[order[1:]] != key[order[:-1]])])
+        slot = np.arange(n) + 2 * group + 1  # position in the sequence with sentinels
+        m = n + 2 * (int(group[-1]) + 1)
+        ids = np.full(m, -1, dtype=np.int64)
+        ids[slot] = order
+        stop = np.ones(m, dtype=bool)  # sentinels and aircraft that stay end a chain
+        if gone is not None:
+            stop[slot] = ~gone[order]
+        pos = np.empty(n, dtype=np.int64)
+        pos[order] = slot
+        idx = np.arange(m)
+        # first stop after each position, last stop before it
+        nxt = np.minimum.accumulate(np.where(stop, idx, m)[::-1])[::-1]
+        prv = np.maximum.accumulate(np.where(stop, idx, -1))
         out = []
-        for nb in layer_neighbours(st.pos[:, 0], key):
-            levels = [(nb, np.ones(st.n, dtype=bool))]
-            while gone is not None:
-                cur, ok = levels[-1]
-                on = ok & (cur >= 0) & gone[np.maximum(cur, 0)]
-                if not np.any(on):
-                    break
-                levels.append((np.where(on, nb[np.maximum(cur, 0)], -1), on))
-            out.append(levels)
+        for first, count in ((pos + 1, nxt[pos + 1] - pos), (prv[pos - 1], pos - prv[pos - 1])):
+            begin = np.cumsum(count) - count
+            owner = np.repeat(np.arange(n), count)
+            along = np.arange(owner.size) - np.repeat(begin, count) + np.repeat(first, count)
+            out.append((owner, ids[along], begin))
         return out[0], out[1]
 
     def speed_envelope(self, st: SimState, gone: BoolA | None = None,
-                       neighbours: tuple[list[tuple[IntA, BoolA]], list[tuple[IntA, BoolA]]]
-                       | None = None) -> tuple[FloatA, FloatA]:
+                       neighbours: tuple[Chains, Chains] | None = None
+                       ) -> tuple[FloatA, FloatA]:
         """Speeds ``(v_lo, v_hi)`` [m/s] each aircraft flying in a layer may take over the
         next seconds under the CPF (used for the layer's members by :meth:`arrival_free`).
 
@@ -359,28 +385,39 @@ class LayerSwitcher:
         """
         sc = self.sc
         v = st.vel[:, 0]
-        fronts, rears = neighbours or self._possible_neighbours(st, gone)
+        if not v.size:
+            return v.copy(), v.copy()
+        x = st.pos[:, 0]
+        (fo, f, fs), (ro, r, rs) = neighbours or self._possible_neighbours(st, gone)
         v_max = float(sc.dynamics.v_max_mps)
-        v_n = self.speeds[np.clip(st.layer, 0, self.speeds.size - 1)]
-        ds = d_safe_of(v, sc)
-
-        def balance(f: IntA) -> FloatA:
-            """Quasi-steady speed behind leader ``f`` (-1: none)."""
-            if sc.cpf.w_stab <= 0:
-                return np.full(st.n, v_max)
-            gap = np.where(f >= 0, st.pos[np.maximum(f, 0), 0] - st.pos[:, 0], 0.0)
-            e = np.maximum(gap - ds, 0.0)
-            return np.minimum(v_n + sc.cpf.w_attr / sc.cpf.w_stab * e, v_max)
-
-        v_lo, v_hi = v.copy(), v.copy()
-        for f, ok in fronts:
-            v_hi = np.where(ok, np.maximum(v_hi, balance(f)), v_hi)
-            vf = np.where(ok & (f >= 0), v[np.maximum(f, 0)], v)
-            v_lo, v_hi = np.minimum(v_lo, vf), np.maximum(v_hi, vf)
-        for r, ok in rears:
-            vr = np.where(ok & (r >= 0), v[np.maximum(r, 0)], v)
-            v_lo, v_hi = np.minimum(v_lo, vr), np.maximum(v_hi, vr)
+        if sc.cpf.w_stab <= 0:
+            bal = np.full(fo.size, v_max)
+        else:  # quasi-steady speed of each owner behind each possible leader (-1: none)
+            v_n = self.speeds[np.clip(st.layer[fo], 0, self.speeds.size - 1)]
+            gap = np.where(f >= 0, x[np.maximum(f, 0)] - x[fo], 0.0)
+            e = np.maximum(gap - d_safe_of(v[fo], sc), 0.0)
+            bal = np.minimum(v_n + sc.cpf.w_attr / sc.cpf.w_stab * e, v_max)
+        vf = np.where(f >= 0, v[np.maximum(f, 0)], v[fo])
+        vr = np.where(r >= 0, v[np.maximum(r, 0)], v[ro])
+        # max / min are exact, so reducing per owner in any grouping gives the same values
+        v_hi = np.maximum(np.maximum(v, np.maximum.reduceat(np.maximum(bal, vf), fs)),
+                          np.maximum.reduceat(vr, rs))
+        v_lo = np.minimum(np.minimum(v, np.minimum.reduceat(vf, fs)),
+                          np.minimum.reduceat(vr, rs))
         return np.maximum(v_lo, 0.0), v_hi
+
+    def _repelled(self, st: SimState, neighbours: tuple[Chains, Chains]) -> BoolA:
+        """Is each aircraft closer than a ``d_safe`` to any neighbour it may have
+        (:meth:`_possible_neighbours`): its own ahead, the follower's behind? There the
+        repulsive field acts and the comfort filter is lifted (:meth:`member_reach`)."""
+        x = st.pos[:, 0]
+        ds = d_safe_of(st.vel[:, 0], self.sc)
+        repelled = np.zeros(st.n, dtype=bool)
+        (fo, f, _), (ro, r, _) = neighbours
+        f0, r0 = np.maximum(f, 0), np.maximum(r, 0)
+        repelled[fo[(f >= 0) & (x[f0] - x[fo] < ds[fo])]] = True
+        repelled[ro[(r >= 0) & (x[ro] - x[r0] < ds[r0])]] = True
+        return repelled
 
     def member_reach(self, st: SimState, n_steps: int,
                      gone: BoolA | None = None) -> tuple[FloatA, FloatA, FloatA]:
@@ -416,15 +453,7 @@ class LayerSwitcher:
             jerk = None
         a0 = np.clip(st.accel_prev[:, 0], -a_max, a_max)
         ramp = np.arange(1, n_steps + 1)[:, None] * (np.inf if jerk is None else jerk * dt)
-        ds = d_safe_of(v, sc)
-        x = st.pos[:, 0]
-        repelled = np.zeros(st.n, dtype=bool)
-        for f, ok in fronts:
-            repelled |= ok & (f >= 0) & (x[np.maximum(f, 0)] - x < ds)
-        for r, ok in rears:
-            r0 = np.maximum(r, 0)
-            repelled |= ok & (r >= 0) & (x - x[r0] < d_safe_of(v[r0], sc))
-        ramp = np.where(repelled[None, :], np.inf, ramp)
+        ramp = np.where(self._repelled(st, (fronts, rears))[None, :], np.inf, ramp)
         a_up = np.minimum(a0[None, :] + ramp, a_max)
         a_dn = np.maximum(a0[None, :] - ramp, -a_max)
         zero = np.zeros((1, st.n))
@@ -483,7 +512,7 @@ class LayerSwitcher:
                 renum_k = np.cumsum(~out) - 1
                 r_k, b_k = renum_k[r_k[~out[r_k]]], b_k[~out[r_k]]
                 oc_k, ol_k = oc_k[~out], ol_k[~out]
-            dr_k, dj_k, dc_k = self.departure_blockers(s_k, cand[oc_k], ol_k, gone)
+            dr_k, dj_k, dc_k = self.departure_blockers(s_k, cand[oc_k], ol_k, gone, (r_k, b_k))
             g_c.append(oc_k)
             g_l.append(ol_k)
             g_d.append(np.full(oc_k.size, k, dtype=np.int64))

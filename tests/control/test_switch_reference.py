@@ -1,0 +1,182 @@
+"""The vectorised chain walk of :class:`uamopt.control.layer_switch.LayerSwitcher`
+against the former implementation, kept here as the reference: a Python loop per level
+over the possible neighbours (``_possible_neighbours``, ``speed_envelope``,
+``_repelled``) and a ``departure_blockers`` that recomputes the arrival blockers.
+Everything must agree bit for bit: the reach tables, and every decision of the
+``assignment`` policy (targets, predicted times, the MILP's size) on random traffic and
+on the states of a dense flight."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from uamopt.control.layer_switch import LayerSwitcher
+from uamopt.fleet import detect, initial_state
+from uamopt.params import d_safe_of
+from uamopt.physics.safety import effective_layers, layer_neighbours
+from uamopt.scenario import Scenario
+from uamopt.sim import Simulator
+
+
+class FormerSwitcher(LayerSwitcher):
+    """The walk level by level, as it was (main f4d72b1); ``member_reach`` is shared and
+    takes the levels through ``_possible_neighbours``, ``speed_envelope`` and
+    ``_repelled``."""
+
+    def departure_blockers(self, st, idx, tgt, gone, blockers=None):
+        return super().departure_blockers(st, idx, tgt, gone)  # recomputes the blockers
+
+    def _possible_neighbours(self, st, gone):
+        key = effective_layers(st.layer, st.in_layer)
+        out = []
+        for nb in layer_neighbours(st.pos[:, 0], key):
+            levels = [(nb, np.ones(st.n, dtype=bool))]
+            while gone is not None:
+                cur, ok = levels[-1]
+                on = ok & (cur >= 0) & gone[np.maximum(cur, 0)]
+                if not np.any(on):
+                    break
+                levels.append((np.where(on, nb[np.maximum(cur, 0)], -1), on))
+            out.append(levels)
+        return out[0], out[1]
+
+    def speed_envelope(self, st, gone=None, neighbours=None):
+        sc = self.sc
+        v = st.vel[:, 0]
+        fronts, rears = neighbours or self._possible_neighbours(st, gone)
+        v_max = float(sc.dynamics.v_max_mps)
+        v_n = self.speeds[np.clip(st.layer, 0, self.speeds.size - 1)]
+        ds = d_safe_of(v, sc)
+
+        def balance(f):
+            if sc.cpf.w_stab <= 0:
+                return np.full(st.n, v_max)
+            gap = np.where(f >= 0, st.pos[np.maximum(f, 0), 0] - st.pos[:, 0], 0.0)
+            e = np.maximum(gap - ds, 0.0)
+            return np.minimum(v_n + sc.cpf.w_attr / sc.cpf.w_stab * e, v_max)
+
+        v_lo, v_hi = v.copy(), v.copy()
+        for f, ok in fronts:
+            v_hi = np.where(ok, np.maximum(v_hi, balance(f)), v_hi)
+            vf = np.where(ok & (f >= 0), v[np.maximum(f, 0)], v)
+            v_lo, v_hi = np.minimum(v_lo, vf), np.maximum(v_hi, vf)
+        for r, ok in rears:
+            vr = np.where(ok & (r >= 0), v[np.maximum(r, 0)], v)
+            v_lo, v_hi = np.minimum(v_lo, vr), np.maximum(v_hi, vr)
+        return np.maximum(v_lo, 0.0), v_hi
+
+    def _repelled(self, st, neighbours):
+        fronts, rears = neighbours
+        v = st.vel[:, 0]
+        ds = d_safe_of(v, self.sc)
+        x = st.pos[:, 0]
+        repelled = np.zeros(st.n, dtype=bool)
+        for f, ok in fronts:
+            repelled |= ok & (f >= 0) & (x[np.maximum(f, 0)] - x < ds)
+        for r, ok in rears:
+            r0 = np.maximum(r, 0)
+            repelled |= ok & (r >= 0) & (x - x[r0] < d_safe_of(v[r0], self.sc))
+        return repelled
+
+
+def _random_state(rng, n_per_layer: int, cpf: dict | None = None):
+    """Three layers of random traffic (ties in x included), some aircraft switching, some
+    inactive, random last accelerations."""
+    sc = Scenario.model_validate({
+        "layer_switching": {"policy": "assignment", "assignment_time_limit_s": 10.0},
+        "aircraft": {"allow_start_in_conflict": True,
+                     "generator": {"placement": "uniform", "n_per_layer": n_per_layer,
+                                   "seed": int(rng.integers(1000))}},
+        "airspace": {"x_max_m": 4000.0}, **({"cpf": cpf} if cpf else {})})
+    st = initial_state(sc)
+    n = st.n
+    st.pos[:, 0] = np.round(rng.uniform(0, 100.0 * n_per_layer, n), 0)  # some ties
+    speeds = np.asarray(sc.layers.speeds_mps)
+    st.vel[:, 0] = speeds[st.layer] + rng.uniform(-8, 8, n)
+    st.accel_prev[:, 0] = rng.uniform(-3, 3, n)
+    sw = LayerSwitcher(sc)
+    for i in rng.choice(n, n // 10, replace=False):
+        if 1 <= st.layer[i] + 1 <= speeds.size - 1:
+            st.target[i] = st.layer[i] + 1
+            sw._start(st, np.array([i]), lambda *a, **k: None)
+            st.sw_k[i] = rng.integers(0, st.sw_n[i])
+    st.active[rng.random(n) < 0.05] = False
+    return sc, st
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_reach_equals_the_former_walk_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    sc, st = _random_state(rng, int(rng.integers(2, 60)),
+                           {"w_stab": 0.0} if seed == 5 else None)
+    for policy in ("gradient", "qp"):
+        new, old = LayerSwitcher(sc, cpf_policy=policy), FormerSwitcher(sc, cpf_policy=policy)
+        for p_gone in (None, 0.2, 0.7, 1.0):
+            gone = None if p_gone is None else rng.random(st.n) < p_gone
+            np.testing.assert_array_equal(new.speed_envelope(st, gone),
+                                          old.speed_envelope(st, gone))
+            for got, want in zip(new.member_reach(st, 93, gone), old.member_reach(st, 93, gone),
+                                 strict=True):
+                np.testing.assert_array_equal(got, want)
+
+
+def test_possible_neighbours_are_the_former_levels():
+    """The pairs are exactly the (aircraft, neighbour) of the former levels, -1 included."""
+    rng = np.random.default_rng(11)
+    sc, st = _random_state(rng, 40)
+    gone = rng.random(st.n) < 0.6
+    new, old = LayerSwitcher(sc), FormerSwitcher(sc)
+    for (own, nb, start), levels in zip(new._possible_neighbours(st, gone),
+                                        old._possible_neighbours(st, gone), strict=True):
+        want = sorted((int(i), int(nb_l[i])) for nb_l, ok in levels for i in np.flatnonzero(ok))
+        assert sorted(zip(own.tolist(), nb.tolist(), strict=True)) == want
+        assert np.all(np.diff(own) >= 0) and np.array_equal(own[start], np.arange(st.n))
+    assert len(old._possible_neighbours(st, gone)[0]) > 3  # chains over several levels
+
+
+def _same_decision(a, b):
+    assert a.status == b.status and a.ok == b.ok
+    np.testing.assert_array_equal(a.candidates, b.candidates)
+    np.testing.assert_array_equal(a.target, b.target)
+    assert a.predicted_conflict_s == b.predicted_conflict_s
+    assert a.predicted_stay_s == b.predicted_stay_s
+    assert a.n_vars == b.n_vars
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_decide_equals_the_former_walk_on_random_traffic(seed):
+    rng = np.random.default_rng(100 + seed)
+    sc, st = _random_state(rng, (5, 20, 30, 50)[seed])
+    d_safe = d_safe_of(st.vel[:, 0], sc)
+    pairs = detect(st.pos, st.vel, st.active, d_safe, sc)  # the simulator's 3-D rule
+    assert pairs[0].size
+    _same_decision(LayerSwitcher(sc).decide(st, pairs, d_safe),
+                   FormerSwitcher(sc).decide(st, pairs, d_safe))
+
+
+def test_decide_equals_the_former_walk_on_a_dense_flight():
+    """Every decision state of a dense flight (paper geometry, 30 per layer)."""
+    sc = Scenario.model_validate({
+        "time": {"duration_s": 3.0}, "airspace": {"x_max_m": 4000.0},
+        "layer_switching": {"policy": "assignment", "assignment_time_limit_s": 10.0},
+        "aircraft": {"allow_start_in_conflict": True,
+                     "generator": {"placement": "uniform", "n_per_layer": 30, "seed": 0}}})
+    states = []
+    decide = LayerSwitcher.decide
+
+    def spy(self, st, pairs, d_safe):
+        states.append((copy.deepcopy(st), pairs, np.array(d_safe)))
+        return decide(self, st, pairs, d_safe)
+
+    LayerSwitcher.decide = spy
+    try:
+        Simulator(sc, planner="none", seed=0).run()
+    finally:
+        LayerSwitcher.decide = decide
+    assert len(states) > 5
+    new, old = LayerSwitcher(sc), FormerSwitcher(sc)
+    for st, pairs, d_safe in states:
+        _same_decision(new.decide(st, pairs, d_safe), old.decide(st, pairs, d_safe))
