@@ -43,6 +43,7 @@ BAD = [
     ("vmax-below-layer", HEAD + "[dynamics]\nv_max_mps = 50.0\n", "dynamics.v_max_mps", "below"),
     ("b-above-B", HEAD + "[safety]\nleader_decel_mps2 = 2.0\nfollower_decel_mps2 = 3.0\n", "safety.follower_decel_mps2", "must not exceed"),
     ("backoff-window", HEAD + "[layer_switching]\nbackoff_window_initial = 64\n", "layer_switching.backoff_window_initial", "cap"),
+    ("defer-beyond-horizon", HEAD + "[layer_switching]\nassignment_defer_s = [1e6]\n", "layer_switching.assignment_defer_s", "horizon"),
     ("airspace-empty", HEAD + "[airspace]\nx_min_m = 10.0\nx_max_m = 0.0\n", "airspace.x_max_m", "greater"),
     ("generator-outside", HEAD + "[aircraft.generator]\nn_per_layer = 50\nspacing_m = 100.0\n", "aircraft.generator", "outside the airspace"),
     ("not-toml", "schema = \n[[[", None, "not valid TOML"),

@@ -317,6 +317,9 @@ class LayerSwitching(_Section):
     def _check(self) -> LayerSwitching:
         if self.backoff_window_initial > self.backoff_window_cap:
             raise ValueError("backoff_window_initial: exceeds backoff_window_cap")
+        # each delay is a CPF flight of the whole fleet per decision: within the horizon
+        if any(d > self.assignment_horizon_s for d in self.assignment_defer_s):
+            raise ValueError("assignment_defer_s: a delay exceeds assignment_horizon_s")
         return self
 
 
