@@ -639,8 +639,7 @@ def _rounded_sum_table(n_columns: int, resolution_rad: float, terms: int, rho_ma
     ``C_k = sum_u u^k exp(j Delta (m_u - f_c u)) / k!`` (``|C_k (j x)^k| <= n rho^k / k!``).
     Returns (edges [I + 1], centres [I], Re C and Im C [K, I] for ``K = terms``, a lookup
     grid: the interval of each of G equal cells of ``[0, 1/2]`` at its left end, with G
-    so fine that a cell holds at most one edge, and
-    ``rho = max Delta |f - f_c| (n - 1) <= rho_max``)."""
+    so fine that a cell holds at most one edge)."""
     n, delta = int(n_columns), float(resolution_rad)
     u = np.arange(n, dtype=float)
     half, _ = _half_fractions(n)
@@ -660,17 +659,16 @@ def _rounded_sum_table(n_columns: int, resolution_rad: float, terms: int, rho_ma
         re[k], im[k] = c.real, c.imag
     cells = int(2.0 / float(np.min(np.diff(edges)))) + 1
     grid = np.searchsorted(edges, np.arange(cells) * (0.5 / cells), side="right") - 1
-    rho = delta * 0.5 * float(np.max(np.diff(edges))) * max(n - 1, 0)  # max |x| (n - 1)
     for arr in (edges, centres, re, im, grid):
         arr.flags.writeable = False
-    return edges, centres, re, im, grid, rho
+    return edges, centres, re, im, grid
 
 
 def _table_series(psi, n_columns: int, resolution_rad: float, terms: int, rho_max: float):
-    """``(S, ok, rho)``: the series of :func:`_rounded_sum_table` (``terms`` terms,
-    intervals of half-width ``rho_max``) evaluated per row of ``psi`` (flattened), where
-    ``ok`` (rows further than 1e-9 from an edge of the table, and finite), and rho, the
-    table's largest ``|x| (n - 1)``. None when the levels are not uniform."""
+    """``(S, ok)``: the series of :func:`_rounded_sum_table` (``terms`` terms,
+    intervals of half-width ``rho_max``) evaluated per row of ``psi`` (flattened), and
+    ``ok`` (rows further than 1e-9 from an edge of the table, and finite). None when the
+    levels are not uniform."""
     flat = np.asarray(psi, dtype=float).reshape(-1)
     n, delta = int(n_columns), float(resolution_rad)
     if _rounding_eps(flat, n, delta, _n_levels(delta)) is None:
@@ -678,7 +676,7 @@ def _table_series(psi, n_columns: int, resolution_rad: float, terms: int, rho_ma
     y = flat * (-1.0 / delta)
     f = y - np.rint(y)
     a = np.abs(f)
-    edges, centres, c_re, c_im, grid, rho = _rounded_sum_table(n, delta, terms, rho_max)
+    edges, centres, c_re, c_im, grid = _rounded_sum_table(n, delta, terms, rho_max)
     # clip, not minimum: a non-finite row (not ok) must still index the grid
     cell = np.clip((a * (2.0 * grid.size)).astype(np.intp), 0, grid.size - 1)
     j = grid[cell]
@@ -700,7 +698,7 @@ def _table_series(psi, n_columns: int, resolution_rad: float, terms: int, rho_ma
     for k in range(c_re.shape[0] - 2, -1, -1):  # Horner in j x (tables small: in cache)
         re, im = c_re[k][j] - x * im, c_im[k][j] + x * re
     im = np.where(f < 0.0, -im, im)
-    return re + 1j * im, ok, rho
+    return re + 1j * im, ok
 
 
 @functools.lru_cache(maxsize=16)
@@ -733,7 +731,7 @@ def _rounded_sum_series(psi, n_columns: int, resolution_rad: float) -> np.ndarra
     got = _table_series(psi, n_columns, resolution_rad, _SERIES_TERMS, _SERIES_RHO)
     if got is None:
         return _rounded_progression_sum(psi, n_columns, resolution_rad)
-    s, ok, _ = got
+    s, ok = got
     redo = np.flatnonzero(~ok)
     if redo.size:
         s[redo] = _rounded_progression_sum(psi.reshape(-1)[redo], n_columns, resolution_rad)
