@@ -180,3 +180,18 @@ def test_metrics_recompute_the_events_of_an_overcrowded_flight() -> None:
     assert len(want) >= 10, "the overcrowded start must give conflicts"
     assert got == sorted(want)
     assert metrics.summary(log)["n_conflicts"] == len(want)
+    # the package's reading of the events is the one above; the check counts differences
+    assert metrics.event_episodes(log.events, n, log.dt_s) == sorted(want)
+    assert metrics.summary(log)["n_episode_mismatches"] == 0
+    eps = metrics.episodes(codes, log.dt_s)
+    ends = [i for i, e in enumerate(log.events) if e["type"] == "conflict_end"]
+    longer = [dict(e) for e in log.events]
+    longer[ends[0]]["duration_s"] += log.dt_s  # one episode a step longer: 2 differ
+    assert metrics.episode_mismatches(eps, metrics.event_episodes(longer, n, log.dt_s)) == 2
+    lost = [e for i, e in enumerate(log.events) if i != ends[0]]  # an end never logged
+    assert metrics.episode_mismatches(eps, metrics.event_episodes(lost, n, log.dt_s)) == 1
+    end = log.events[ends[0]]
+    first = next(i for i, e in enumerate(log.events) if e["type"] == "conflict_start"
+                 and {e["aircraft"], e["leader"]} == {end["aircraft"], end["leader"]})
+    orphan = [e for i, e in enumerate(log.events) if i != first]  # its start never logged
+    assert metrics.episode_mismatches(eps, metrics.event_episodes(orphan, n, log.dt_s)) == 2

@@ -14,10 +14,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from uamopt.report import reproduce as RR
 from uamopt.scenario import SCHEMA, Scenario, from_mapping
+from uamopt.scenario import default as default_scenario
 from uamopt.study import reproduce as R
+from uamopt.study.policy_table import STUDY_TIME_LIMIT_S
 from uamopt.study.spec import apply_overrides, instance_mapping
 
 
@@ -52,8 +55,15 @@ def _assert_all_change(base: list[dict], pert: dict[str, list[dict]], plan: dict
 
 
 # ------------------------------------------------------------------------ files
-def test_reproduce_writes_every_file(tmp_path: Path) -> None:
-    res = RR.reproduce(tmp_path, quick=True, profile=R.TINY, workers=1, progress=False)
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """One TINY reproduce run (folder, result), shared by the tests that read it."""
+    out = tmp_path_factory.mktemp("reproduce")
+    return out, RR.reproduce(out, quick=True, profile=R.TINY, workers=1, progress=False)
+
+
+def test_reproduce_writes_every_file(tiny: tuple[Path, dict]) -> None:
+    tmp_path, res = tiny
     for f in R.FIGURES:
         assert (tmp_path / f).is_file() and (tmp_path / f).stat().st_size > 1000, f
     report = (tmp_path / "report.md").read_text()
@@ -95,10 +105,124 @@ def test_reproduce_writes_every_file(tmp_path: Path) -> None:
 
     again = run(study, tmp_path / "fig13" / "results", workers=1, progress=False)
     assert again.n_run == 0 and again.n_skipped == again.n_cases == 8
+    policies = load_study(tmp_path / "fig13" / "study-policies.toml")  # 3 policies x 4 sizes
+    again = run(policies, tmp_path / "fig13" / "results-policies", workers=1, progress=False)
+    assert again.n_run == 0 and again.n_skipped == again.n_cases == 12
+    before = {f: (tmp_path / "fig13" / f).read_bytes() for f in ("study.toml",
+                                                                 "study-policies.toml")}
+    R.write_fig13_study(default_scenario(), tmp_path / "fig13", R.TINY, 0, "paper")
+    assert {f: (tmp_path / "fig13" / f).read_bytes() for f in before} == before  # same identity
     # every column and key it wrote is in the data dictionary (docs/outputs.md)
     from outputs_dictionary import undocumented
 
     assert undocumented(tmp_path) == [], "document these in docs/outputs.md"
+
+
+# ------------------------------------------------- Fig. 13 geometry: five policies
+POLICY_COLS = ("N/layer", "policy", "t_dur(IPR=1) max [s]", "median [s]",
+               "total conflict time, mean [pair-s]", "min 3-D sep. [m]",
+               "min 3-D sep. in manoeuvres [m]", "switches (mean)", "fallbacks",
+               "event≠metric runs")
+
+
+def _policy_rows(report: str) -> dict[tuple[int, str], dict[str, str]]:
+    """The policy table of report.md, by (N, policy), cells by header."""
+    part = report.split("## Fig. 13 geometry: the five switching policies", 1)[1]
+    lines = [ln for ln in part.split("\n## ", 1)[0].splitlines() if ln.startswith("|")]
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    assert tuple(head) == POLICY_COLS
+    rows = [dict(zip(head, (c.strip() for c in ln.strip("|").split("|")), strict=True))
+            for ln in lines[2:]]
+    return {(int(r["N/layer"]), r["policy"]): r for r in rows}
+
+
+def _case_records(out: Path) -> dict[tuple[int, str], tuple[object, dict]]:
+    """(case, record) of every paper-geometry Fig. 13 run, by (N, policy)."""
+    from uamopt.study import expand, load_study
+    from uamopt.study.sweep import load_done
+
+    got = {}
+    for study, res in (("study.toml", "results"), ("study-policies.toml", "results-policies")):
+        st = load_study(out / "fig13" / study)
+        recs = load_done(out / "fig13" / res, expand(st))
+        for case in expand(st):
+            ls = case.scenario["layer_switching"]
+            policy = ls["policy"] if ls["enabled"] else "none"
+            n = case.scenario["aircraft"]["generator"]["n_per_layer"]
+            assert (n, policy) not in got, "one run per (N, policy) and seed in TINY"
+            got[(n, policy)] = (case, recs[case.case_id])
+    return got
+
+
+def _cell(v: float | None) -> str:
+    return "–" if v is None or math.isnan(v) else f"{v:.1f}"
+
+
+def test_report_has_the_five_policy_table_of_the_runs(tiny: tuple[Path, dict]) -> None:
+    out, _ = tiny
+    rows = _policy_rows((out / "report.md").read_text())
+    runs = _case_records(out)
+    policies = ("none", "paper-text", "paper-listing", "gap-checked", "assignment")
+    assert set(rows) == set(runs) == {(n, p) for n in R.TINY.fig13_sizes for p in policies}
+    assert [k[1] for k in rows][:5] == list(policies)  # table order
+    for key, (case, rec) in runs.items():  # TINY: one seed, so max = median = mean = the run
+        m, r = rec["metrics"], rows[key]
+        assert case.backend == R.TINY.planner
+        assert r["t_dur(IPR=1) max [s]"] == r["median [s]"] == _cell(m["t_dur_ipr1_s"]), key
+        assert r["total conflict time, mean [pair-s]"] == _cell(m["total_conflict_s"]), key
+        assert r["min 3-D sep. [m]"] == _cell(m["min_separation_3d_m"]), key
+        assert r["min 3-D sep. in manoeuvres [m]"] == _cell(m["min_separation_3d_switching_m"])
+        assert r["switches (mean)"] == f"{m['n_layer_switches_started']:.1f}", key
+        assert r["fallbacks"] == str(int(m["n_assignment_fallbacks"])), key
+        assert r["event≠metric runs"] == "0", key  # events = the metrics' recomputation
+        assert m["n_episode_mismatches"] == 0
+        limit = case.scenario["layer_switching"]["assignment_time_limit_s"]
+        assert key[1] != "assignment" or limit == STUDY_TIME_LIMIT_S
+    assert any(runs[(n, "none")][1]["metrics"]["n_conflicts"] > 0 for n in R.TINY.fig13_sizes)
+    pooled = json.loads((out / "fig13" / "pooled.json").read_text())
+    assert [(p["n_per_layer"], p["policy"]) for p in pooled] == list(rows)
+
+
+def test_policy_row_recomputed_from_trajectories(tiny: tuple[Path, dict], tmp_path: Path) -> None:
+    """A row of report.md's policy table from the run's trajectories.csv, by brute force
+    (tests/trajectory_check.py), and the benchmark's row of the same scenario."""
+    import importlib.util
+
+    from trajectory_check import conflict_episodes, min_separations
+
+    from uamopt.report.simulate import write_simulation
+    from uamopt.study.policy_table import pool_runs
+
+    out, _ = tiny
+    key = (20, "assignment")
+    case, rec = _case_records(out)[key]
+    sc = from_mapping(case.scenario, source="test")
+    m = write_simulation(sc, tmp_path, planner=case.backend, seed=case.seed, progress=False)
+    dt = sc.time.dt_s
+    eps, _ = conflict_episodes(tmp_path / "trajectories.csv", m["conflict_rule"]["c_vert_s"],
+                               m["conflict_rule"]["vertical_min_m"], dt)
+    d3, d3_sw = min_separations(tmp_path / "trajectories.csv", dt)
+    ev = [json.loads(line) for line in open(tmp_path / "events.jsonl")]
+    assert eps and d3_sw is not None, "the case must have conflicts and switches"
+    row = _policy_rows((out / "report.md").read_text())[key]
+    dur = [(k1 - k0) * dt for _, k0, k1, _ in eps]
+    assert row["t_dur(IPR=1) max [s]"] == _cell(max(dur))
+    assert row["total conflict time, mean [pair-s]"] == _cell(sum(dur))
+    assert row["min 3-D sep. [m]"] == _cell(d3)
+    assert row["min 3-D sep. in manoeuvres [m]"] == _cell(d3_sw)
+    assert row["switches (mean)"] == f"{sum(e['type'] == 'start' for e in ev):.1f}"
+    assert row["fallbacks"] == str(sum(e["type"] == "assignment_fallback" for e in ev))
+    # the benchmark flies the same scenario to the same row
+    spec = importlib.util.spec_from_file_location(
+        "switching_study", Path(__file__).resolve().parents[2] / "benchmarks" / "switching_study.py")
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    got = bench.run_scenario(sc, case.backend, case.seed)
+    pooled = {(p["n_per_layer"], p["policy"]): p
+              for p in json.loads((out / "fig13" / "pooled.json").read_text())}
+    want = pool_runs([got])
+    assert {k: pooled[key][k] for k in want} == want
 
 
 # ------------------------------------------------------------- Fig. 8 + abstract
@@ -203,8 +327,8 @@ def test_fig13_paper_geometry_starts_crowded(tmp_path: Path) -> None:
     assert x.min() >= 0.0 and x.max() <= 2000.0 and np.bincount(layer)[1:].tolist() == [20, 20]
     prof = replace(R.TINY, fig13_sizes=(20,))
     pooled = R.run_fig13(sc, tmp_path, prof, 0, workers=2, progress=False, geometry="paper")
-    assert pooled[(20, False)]["n_conflicts"] > 0  # 20 in 2000 m cannot start conflict-free
-    assert pooled[(20, False)]["t_dur_ipr1_s"] > 0
+    assert pooled[(20, "none")]["n_conflicts"] > 0  # 20 in 2000 m cannot start conflict-free
+    assert pooled[(20, "none")]["t_dur_ipr1_s"] > 0
 
 
 def test_unknown_loop_is_refused_before_any_work(tmp_path: Path) -> None:

@@ -21,6 +21,7 @@ from uamopt.report import figures
 from uamopt.report.delay import write_delay_bounds
 from uamopt.scenario import Scenario
 from uamopt.scenario import default as default_scenario
+from uamopt.study.policy_table import POLICIES, STUDY_TIME_LIMIT_S, policy_table
 from uamopt.study.reproduce import config as reproduce_config
 from uamopt.study.reproduce import (
     fig8_claims,
@@ -118,7 +119,7 @@ def _plot_fig13(path: Path, pooled: dict, reading: str = "") -> Path:
     fig, axs = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.8), squeeze=False)
     for ax, n in zip(axs[0], sizes, strict=True):
         for sw, style in ((True, "-o"), (False, "--s")):
-            p = pooled[(n, sw)]
+            p = pooled[(n, "paper-text" if sw else "none")]
             td = [float(k) for k in p["ipr"]]
             ax.plot(td, list(p["ipr"].values()), style, ms=3,
                     label=f"{'with' if sw else 'without'} switching: t_dur(IPR=1) = "
@@ -194,6 +195,19 @@ def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict
                   *fig13_readings["paper"], "",
                   "**Second reading, packed at >= 1.1 d_safe** (conflict-free starts, the "
                   "airspace lengthened; docs/reproduce.md):", "", *fig13_readings["packed"]]
+    if fig13_readings and "policies" in fig13_readings:
+        lines += ["", "## Fig. 13 geometry: the five switching policies", "",
+                  "Paper geometry, the Fig. 13 instances above; no switching / Alg. 3 "
+                  "(`paper-text`, `paper-listing`) / `gap-checked` / `assignment` "
+                  "(docs/simulator.md, \"Switching policies\"; the assignment MILP given "
+                  f"{STUDY_TIME_LIMIT_S:g} s per decision, so the machine's load does not "
+                  "change decisions; a decision without an optimum in time falls back to "
+                  "Alg. 3 and is counted in `fallbacks`). Per N and policy over the seeds: "
+                  "t_dur(IPR=1) max and median, total conflict time (mean, pair-s), the "
+                  "smallest 3-D separation overall and during switch manoeuvres (– without "
+                  "switches), switches started (mean), and the runs whose conflict episodes "
+                  "in the events differ from the metrics' recomputation (must be 0).", "",
+                  *fig13_readings["policies"]]
     lines += ["", "## Figures", ""]
     caps = {"fig8/fig8.png": "Fig. 8 a–d: delay bound vs failure probability, P{D > 1.5 s} vs load",
             "fig9.png": "Fig. 9 a–c: data rate per phase scheme (simulated flights)",
@@ -216,6 +230,13 @@ def _report(out: Path, claims: list[Claim], params: dict[str, Any], timing: dict
     lines += [f"| {k} | {v:.1f} |" for k, v in timing.items()]
     lines += ["", "Method and tolerances: `docs/reproduce.md` and the `uamopt.study.reproduce` docstring."]
     return "\n".join(lines) + "\n"
+
+
+def _pooled_rows(pooled: dict[tuple[int, str], dict[str, Any]]) -> list[dict[str, Any]]:
+    """``pooled.json``: one object per (N, policy), N ascending, policies in table order."""
+    keys = sorted(pooled, key=lambda k: (k[0], POLICIES.index(k[1])))
+    return [{"n_per_layer": n, "policy": p, "switching": p != "none", **pooled[(n, p)]}
+            for n, p in keys]
 
 
 LOOP_FIGURES = ("fig9.png", "fig10.png", "fig11.png", "fig12.png")  # one set per loop
@@ -314,11 +335,10 @@ def reproduce(out: Path, *, quick: bool, seed: int = 0, workers: int | None = No
     timing["fig13 study (packed at 1.1 d_safe)"] = time.perf_counter() - t0
     files["fig13-packed"] = _plot_fig13(out / "fig13-packed.png", packed,
                                         ", second reading: packed at >= 1.1 d_safe")
-    atomic_write_json(out / "fig13-packed" / "pooled.json",
-                      [{"n_per_layer": n, "switching": sw, **v} for (n, sw), v in sorted(packed.items())])
-    readings = {"paper": fig13_table(pooled), "packed": fig13_table(packed)}
-    atomic_write_json(out / "fig13" / "pooled.json",
-                      [{"n_per_layer": n, "switching": sw, **v} for (n, sw), v in sorted(pooled.items())])
+    readings = {"paper": fig13_table(pooled), "packed": fig13_table(packed),
+                "policies": policy_table(pooled)}
+    for folder, pool in (("fig13", pooled), ("fig13-packed", packed)):
+        atomic_write_json(out / folder / "pooled.json", _pooled_rows(pool))
 
     timing["total"] = time.perf_counter() - t_all
     claims = shared + [c for lp in loops for c in by_loop[lp]] + fig13

@@ -32,6 +32,9 @@ Definitions (docs/simulator.md, "Metrics")
   aircraft; ``min_separation_3d_switching_m`` the same over pairs with at least one
   aircraft on a switch manoeuvre (None without switches).
 * **Total conflict time**: the sum of the episodes' durations [s] (pair-seconds).
+* **Metrics = events** (:func:`event_episodes`): ``n_episode_mismatches`` counts the
+  episodes (pair, first sample, samples) found in only one of the simulator's
+  ``conflict_*`` events and this recomputation from the trace; 0 when they agree.
 * **Layer switches**: completed switches (``complete`` events); also started ones.
 * **Time to restore separation**: the conflict episodes' durations (mean, median, max).
 * **Comfort** (:func:`comfort`), separately for in-layer flight from ``t >= 2 s`` (the
@@ -68,6 +71,8 @@ __all__ = [
     "adjacent_pairs",
     "trace_conflicts",
     "episodes",
+    "event_episodes",
+    "episode_mismatches",
     "ipr",
     "ipr_curve",
     "sunil_ipr",
@@ -122,6 +127,36 @@ def episodes(codes_per_sample: list[NDArray[np.int64]], dt_s: float) -> list[dic
         out.append(dict(code=c, start=k0, n_samples=n, duration_s=n * dt_s, open=True))
     out.sort(key=lambda e: (e["start"], e["code"]))
     return out
+
+
+def event_episodes(events: list[dict[str, Any]], n_aircraft: int, dt_s: float
+                   ) -> list[tuple[int, int, int]]:
+    """``(pair code, first sample, samples)`` of every conflict episode as the simulator
+    logged it (``conflict_start`` / ``conflict_end`` / ``conflict_open_at_end`` events),
+    sorted; an end without its start is an episode of first sample -1 (it can match
+    nothing a trace gives)."""
+    start: dict[int, int] = {}
+    out = []
+    for e in events:
+        if "leader" not in e:
+            continue
+        a, b = sorted((int(e["aircraft"]), int(e["leader"])))
+        code = a * n_aircraft + b
+        if e["type"] == "conflict_start":
+            start[code] = int(e["step"])
+        elif e["type"] in ("conflict_end", "conflict_open_at_end"):
+            out.append((code, start.pop(code, -1), round(e["duration_s"] / dt_s)))
+    return sorted(out)
+
+
+def episode_mismatches(eps: list[dict[str, Any]], logged: list[tuple[int, int, int]]) -> int:
+    """Episodes in only one of ``eps`` (:func:`episodes`) and ``logged``
+    (:func:`event_episodes`): the size of their multiset symmetric difference."""
+    from collections import Counter
+
+    mine = Counter((e["code"], e["start"], e["n_samples"]) for e in eps)
+    theirs = Counter(logged)
+    return sum(((mine - theirs) + (theirs - mine)).values())
 
 
 def ipr(durations_s, t_dur: float) -> float:
@@ -365,6 +400,8 @@ def summary(log, *, t_durs=DEFAULT_T_DUR, look_ahead_s: float = 3.0,
         t_dur_ipr1_s=max(dur) if dur else 0.0,
         t_dur_ipr1_grid_s=min(full) if full else None,
         total_conflict_s=float(np.sum(dur)) if dur else 0.0,
+        n_episode_mismatches=episode_mismatches(
+            eps, event_episodes(log.events, log.n_aircraft, log.dt_s)),
         time_to_restore_s=dict(mean=float(np.mean(dur)) if dur else 0.0,
                                median=float(np.median(dur)) if dur else 0.0,
                                max=float(np.max(dur)) if dur else 0.0),

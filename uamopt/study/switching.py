@@ -42,11 +42,12 @@ COLUMNS = ("t_s", "step", "n_candidates", "milp_status", "milp_solve_time_s", "m
 
 
 def _with_policy(sc, policy: str, duration_s: float | None = None):
+    from uamopt.study.policy_table import policy_fields
     from uamopt.study.spec import instance_mapping
 
     data = instance_mapping(sc)
-    data["layer_switching"] = {**data.get("layer_switching", {}), "enabled": policy != "none",
-                               "policy": "paper-text" if policy == "none" else policy}
+    data["layer_switching"] = {**data.get("layer_switching", {}),
+                               **policy_fields(policy, time_limit_s=None)}
     if duration_s is not None:
         data["time"] = {**data.get("time", {}), "duration_s": float(duration_s)}
     data.setdefault("aircraft", {})["allow_start_in_conflict"] = True  # forks start mid-flight

@@ -15,12 +15,15 @@ the figures, ``report.md`` and ``claims.json``.
                           on the paper's geometry (uniform in [0, 2000] m, starts in conflict)
     fig13-packed.png      the second reading: layers packed at >= 1.1 d_safe (fig13-packed/)
     fig13/                the sweep behind Fig. 13 (uamopt.study: study.toml, instances/,
-                          results/ with study.json, cases/*.json, results.csv; resumable)
+                          results/ with study.json, cases/*.json, results.csv; resumable);
+                          study-policies.toml, results-policies/: the other switching
+                          policies on the same instances (report.md's policy table)
     paper-loop/           fig9_rates.csv, fig9.png ... fig12.png of the paper-literal loop
                           (``loop="both"`` or ``"paper"``; the default loop's are above)
     claims.json           one entry per claim of Sec. V and the abstract (and per loop
                           for Figs. 9-12: ``loop`` = consistent | paper | null)
-    report.md             claim by claim, the figures, parameters and runtimes
+    report.md             claim by claim, both Fig. 13 readings, the five-policy table,
+                          the figures, parameters and runtimes
 
 Every ``measured`` value is computed from this run's flights and bounds; nothing is
 copied from the paper. Claims are evaluated with numeric tolerances stated in each
@@ -51,6 +54,10 @@ How the figures are produced
   (the layer's conflict-free capacity); 30 and 50 are longer platoons. The curve per (N,
   switching) pools the conflict episodes of all seeds (IPR = (Σ n_cfl - Σ n_int)/Σ n_cfl;
   t_dur(IPR=1) = the longest episode over the seeds).
+* **The five-policy table** (``report.md``): on the paper geometry the same instances
+  also fly ``paper-listing``, ``gap-checked`` and ``assignment`` (a second study, grid
+  ``layer_switching.policy``; the MILP given ``policy_table.STUDY_TIME_LIMIT_S``); per
+  (N, policy) :func:`uamopt.study.policy_table.pool_runs` over the seeds.
 
 Profiles
 --------

@@ -1,5 +1,7 @@
 """Fig. 13: the sweep (kind ``simulate``) over fleet sizes x layer switching on/off,
-written as a resumable study, its pooled IPR curves and its claims."""
+written as a resumable study, its pooled IPR curves and its claims; on the paper's
+geometry a second study over the other switching policies, for the policy table
+(:mod:`uamopt.study.policy_table`)."""
 
 from __future__ import annotations
 
@@ -16,6 +18,13 @@ from uamopt.params import d_safe_of
 from uamopt.result import Status
 from uamopt.scenario import Scenario
 from uamopt.study.cases import expand
+from uamopt.study.policy_table import (
+    POLICIES,
+    STUDY_TIME_LIMIT_S,
+    policy_of,
+    pool_runs,
+    run_measures,
+)
 from uamopt.study.reproduce.config import PCT_TOL, TDUR_TOL_S, Claim, Profile, claim
 from uamopt.study.spec import instance_mapping, load_study
 from uamopt.study.sweep import load_done, run
@@ -71,10 +80,25 @@ def fig13_aircraft(sc: Scenario, n: int, seed: int, geometry: str) -> tuple[dict
             max(sc.airspace.x_max_m, PAPER_RANGE_M[1] + run_out))
 
 
+#: The paper-geometry policies besides Alg. 3 and none (:data:`POLICIES`): a second study
+#: on the same instances, grid ``layer_switching.policy`` (report.md's policy table). The
+#: first study, grid ``layer_switching.enabled`` (paper-text / none), is the claims'.
+EXTRA_POLICIES = tuple(p for p in POLICIES if p not in ("none", "paper-text"))
+POLICY_STUDY = ("study-policies.toml", "results-policies")  # file and results folder
+
+
+def _write_if_changed(path: Path, text: str) -> None:
+    if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        atomic_write_text(path, text)
+
+
 def write_fig13_study(sc: Scenario, folder: Path, profile: Profile, seed: int,
                       geometry: str = "packed") -> Path:
     """Write the Fig. 13 study (instances and study file) into ``folder``; returns the
-    study file. Deterministic bytes, so a re-run finds the same study identity."""
+    study file. On the paper geometry also the policies study (:data:`POLICY_STUDY`,
+    :data:`EXTRA_POLICIES`, the assignment MILP given
+    :data:`~uamopt.study.policy_table.STUDY_TIME_LIMIT_S`). Deterministic bytes, so a
+    re-run finds the same study identities."""
     inst_dir = folder / "instances"
     labels = []
     for n in profile.fig13_sizes:
@@ -83,80 +107,106 @@ def write_fig13_study(sc: Scenario, folder: Path, profile: Profile, seed: int,
             data["aircraft"], x_max = fig13_aircraft(sc, n, s, geometry)
             data["airspace"] = {**data["airspace"], "x_max_m": float(x_max)}
             data["time"] = {**data["time"], "duration_s": float(profile.fig13_flight_s)}
+            # switching on is the paper's Alg. 3, whatever the scenario's policy: the claims
+            # are about it (the other policies are the policies study's grid)
+            data["layer_switching"] = {**data["layer_switching"], "policy": "paper-text"}
             data["name"] = f"fig13-n{n}-s{s}"
             data.pop("netcalc", None)  # not used by the simulator; keeps the files short
             label = f"instances/n{n:03d}-s{s}.toml"
-            path = inst_dir / Path(label).name
-            text = dumps(data)
-            if not path.is_file() or path.read_text(encoding="utf-8") != text:
-                atomic_write_text(path, text)
+            _write_if_changed(inst_dir / Path(label).name, dumps(data))
             labels.append(label)
-    study = (f'schema = "uamopt.study/1"\nname = "fig13-{geometry}-{profile.name}"\n'
-             f'description = "Fig. 13: IPR vs t_dur per fleet size, with and without layer '
-             f'switching"\nkind = "simulate"\ninstances = {value(labels)}\n'
-             f'seeds = [{int(seed)}]\nbackends = [{json.dumps(profile.planner)}]\n\n[grid]\n'
-             f'"layer_switching.enabled" = [true, false]\n')
+    def study(name: str, what: str, grid: str) -> str:
+        return (f'schema = "uamopt.study/1"\nname = "fig13-{geometry}{name}-{profile.name}"\n'
+                f'description = "Fig. 13: IPR vs t_dur per fleet size, {what}"\n'
+                f'kind = "simulate"\ninstances = {value(labels)}\nseeds = [{int(seed)}]\n'
+                f'backends = [{json.dumps(profile.planner)}]\n\n[grid]\n{grid}')
+
     path = folder / "study.toml"
-    if not path.is_file() or path.read_text(encoding="utf-8") != study:
-        atomic_write_text(path, study)
+    _write_if_changed(path, study("", "with and without layer switching",
+                                  '"layer_switching.enabled" = [true, false]\n'))
+    if geometry == "paper":
+        _write_if_changed(folder / POLICY_STUDY[0], study(
+            "-policies", "the other layer-switching policies",
+            f'"layer_switching.policy" = {value(list(EXTRA_POLICIES))}\n'
+            f'"layer_switching.assignment_time_limit_s" = [{value(STUDY_TIME_LIMIT_S)}]\n'))
     return path
+
+
+def _studies(folder: Path, geometry: str) -> list[tuple[Path, Path]]:
+    """(study file, results folder) of each Fig. 13 study of ``geometry``."""
+    out = [(folder / "study.toml", folder / "results")]
+    if geometry == "paper":
+        out.append((folder / POLICY_STUDY[0], folder / POLICY_STUDY[1]))
+    return out
 
 
 def run_fig13(sc: Scenario, folder: Path, profile: Profile, seed: int, *,
               workers: int | None, progress: bool, geometry: str = "packed"
-              ) -> dict[tuple[int, bool], dict[str, Any]]:
-    """Run (or resume) the Fig. 13 study on ``geometry`` (:data:`FIG13_GEOMETRIES`);
-    returns pooled results per (N, switching): ``n_conflicts``, ``ipr`` {t_dur: IPR},
-    ``t_dur_ipr1_s``, ``t_dur_ipr1_per_seed_s`` (t_dur with IPR = 1 per seed)."""
-    study = load_study(write_fig13_study(sc, folder, profile, seed, geometry))
-    res_dir = folder / "results"
-    run(study, res_dir, workers=workers, progress=progress)
-    recs = load_done(res_dir, expand(study))
-    pooled: dict[tuple[int, bool], dict[str, Any]] = {}
-    for case in expand(study):
-        r = recs.get(case.case_id)
-        if r is None or r.get("status") != Status.EVALUATED.value:
-            raise RuntimeError(f"Fig. 13 case {case.case_id} ({case.instance}) did not finish: "
-                               f"{(r or {}).get('message')}")
-        n = int(Path(case.instance).stem.split("-")[0][1:])
-        sw = bool(dict(case.grid)["layer_switching.enabled"])
-        m = r["metrics"]
-        p = pooled.setdefault((n, sw), {"n_conflicts": 0, "ipr_num": {}, "t_dur_ipr1_per_seed_s": [],
-                                        "switches": 0})
-        nc = int(m["n_conflicts"])
-        p["n_conflicts"] += nc
-        p["t_dur_ipr1_per_seed_s"].append(float(m["t_dur_ipr1_s"]))
-        p["switches"] += int(m.get("n_layer_switches_started", 0))
-        for key, v in m.items():
-            if key.startswith("ipr.") and key.count(".") == 2:
-                td = key[4:]
-                p["ipr_num"][td] = p["ipr_num"].get(td, 0.0) + nc * float(v)
-    for p in pooled.values():
+              ) -> dict[tuple[int, str], dict[str, Any]]:
+    """Run (or resume) the Fig. 13 studies on ``geometry`` (:data:`FIG13_GEOMETRIES`);
+    returns pooled results per (N, policy) (:data:`~uamopt.study.policy_table.POLICIES`:
+    "paper-text" and "none" on both geometries, every policy on the paper's):
+    ``n_conflicts``, ``ipr`` {t_dur: IPR}, ``t_dur_ipr1_s``, ``t_dur_ipr1_per_seed_s``
+    (t_dur with IPR = 1 per seed), ``switches`` (started, all seeds) and the policy
+    table's values (:func:`~uamopt.study.policy_table.pool_runs`)."""
+    write_fig13_study(sc, folder, profile, seed, geometry)
+    pooled: dict[tuple[int, str], dict[str, Any]] = {}
+    runs: dict[tuple[int, str], list[dict[str, Any]]] = {}
+    for study_file, res_dir in _studies(folder, geometry):
+        study = load_study(study_file)
+        run(study, res_dir, workers=workers, progress=progress)
+        recs = load_done(res_dir, expand(study))
+        for case in expand(study):
+            r = recs.get(case.case_id)
+            if r is None or r.get("status") != Status.EVALUATED.value:
+                raise RuntimeError(f"Fig. 13 case {case.case_id} ({case.instance}) did not "
+                                   f"finish: {(r or {}).get('message')}")
+            n = int(Path(case.instance).stem.split("-")[0][1:])
+            key = (n, policy_of(case.scenario["layer_switching"]))
+            m = r["metrics"]
+            p = pooled.setdefault(key, {"n_conflicts": 0, "ipr_num": {},
+                                        "t_dur_ipr1_per_seed_s": [], "switches": 0})
+            nc = int(m["n_conflicts"])
+            p["n_conflicts"] += nc
+            p["t_dur_ipr1_per_seed_s"].append(float(m["t_dur_ipr1_s"]))
+            p["switches"] += int(m.get("n_layer_switches_started", 0))
+            runs.setdefault(key, []).append(run_measures(m))
+            for k, v in m.items():
+                if k.startswith("ipr.") and k.count(".") == 2:
+                    td = k[4:]
+                    p["ipr_num"][td] = p["ipr_num"].get(td, 0.0) + nc * float(v)
+    for key, p in pooled.items():
         nc = p["n_conflicts"]
         p["ipr"] = {td: (v / nc if nc else 1.0) for td, v in sorted(p.pop("ipr_num").items(),
                                                                    key=lambda kv: float(kv[0]))}
         p["t_dur_ipr1_s"] = round(max(p["t_dur_ipr1_per_seed_s"]), 6)
+        p.update(pool_runs(runs[key]))
     return pooled
 
 
-def fig13_table(pooled: dict[tuple[int, bool], dict[str, Any]]) -> list[str]:
-    """Markdown rows: t_dur(IPR=1), conflicts and switches per N, with / without switching."""
+def fig13_table(pooled: dict[tuple[int, str], dict[str, Any]]) -> list[str]:
+    """Markdown rows: t_dur(IPR=1), conflicts and switches per N, with (Alg. 3) / without
+    switching."""
     lines = ["| N per layer | t_dur(IPR=1) with switching [s] | without [s] | conflicts with / "
              "without | switches started |", "|---|---|---|---|---|"]
     for n in sorted({n for n, _ in pooled}):
-        w, wo = pooled[(n, True)], pooled[(n, False)]
+        w, wo = pooled[(n, "paper-text")], pooled[(n, "none")]
         lines.append(f"| {n} | {w['t_dur_ipr1_s']:.1f} | {wo['t_dur_ipr1_s']:.1f} | "
                      f"{w['n_conflicts']} / {wo['n_conflicts']} | {w['switches']} |")
     return lines
 
 
-def fig13_claims(pooled: dict[tuple[int, bool], dict[str, Any]]) -> list[Claim]:
+def fig13_claims(pooled: dict[tuple[int, str], dict[str, Any]]) -> list[Claim]:
+    """The paper's Fig. 13 statements, judged with its Alg. 3 (``paper-text``) against no
+    switching: ``(n, True)`` below is with Alg. 3, ``(n, False)`` without switching."""
     sizes = sorted({n for n, _ in pooled})
-    t = {k: v["t_dur_ipr1_s"] for k, v in pooled.items()}
+    by_sw = {(n, sw): pooled[(n, "paper-text" if sw else "none")]
+             for n in sizes for sw in (True, False)}
+    t = {k: v["t_dur_ipr1_s"] for k, v in by_sw.items()}
     n0 = min(sizes)
     out: list[Claim] = []
     desc = "; ".join(f"N={n}: {t[(n, True)]:.1f} s with / {t[(n, False)]:.1f} s without "
-                     f"({pooled[(n, True)]['n_conflicts']}/{pooled[(n, False)]['n_conflicts']} "
+                     f"({by_sw[(n, True)]['n_conflicts']}/{by_sw[(n, False)]['n_conflicts']} "
                      "conflicts)" for n in sizes)
     out.append(claim(f"Fig. 13: t_dur(IPR=1) = 0.3 s with {n0} aircraft per layer (layer switching)",
                       0.3, t[(n0, True)], abs(t[(n0, True)] - 0.3) <= TDUR_TOL_S + 1e-9,
