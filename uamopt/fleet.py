@@ -98,6 +98,25 @@ class SimState:
         return SimState(**{k: (v.copy() if isinstance(v, np.ndarray) else v)
                            for k, v in self.__dict__.items()})
 
+    def identical(self, other: SimState) -> bool:
+        """Is every field of ``other`` the same as this state's, bit for bit (arrays: shape,
+        dtype and bytes, so NaN equals NaN and -0.0 differs from 0.0)? A computation that
+        reads only the state then gives the same result from either."""
+        if self.step != other.step:
+            return False
+        mine, theirs = self.__dict__, other.__dict__
+        if mine.keys() != theirs.keys():
+            return False
+        for k, v in mine.items():
+            w = theirs[k]
+            if isinstance(v, np.ndarray):
+                if not (isinstance(w, np.ndarray) and v.shape == w.shape and v.dtype == w.dtype
+                        and v.tobytes() == w.tobytes()):
+                    return False
+            elif v != w:
+                return False
+        return True
+
 
 def detect(pos: FloatA, vel: FloatA, active: BoolA, d_safe: FloatA, scenario) -> tuple[IntA, IntA]:
     """The scenario's 3-D conflict pairs ``(followers, leaders)``: the one rule used by the

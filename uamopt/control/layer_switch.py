@@ -129,7 +129,8 @@ def _pair_key(a: IntA, b: IntA) -> IntA:
 
 
 class LayerSwitcher:
-    """Alg. 3 for the whole fleet. No state of its own except configuration."""
+    """Alg. 3 for the whole fleet. No state of its own except configuration and the last
+    flight of :meth:`flown` (a cache that cannot change a result, see there)."""
 
     def __init__(self, scenario, enabled: bool = True, cpf_policy: str = "gradient") -> None:
         self.sc = scenario
@@ -146,6 +147,9 @@ class LayerSwitcher:
         self.rule = "listing" if self.policy == "paper-listing" else "text"
         # gap-checked and assignment land only into a gap >= d_safe predicted at arrival
         self.gap_check = self.policy in ("gap-checked", "assignment")
+        # the states of the last flight of flown(), from the state it started at; private
+        # copies, never handed out
+        self._flight: list[SimState] = []
 
     # ------------------------------------------------------------------ helpers
     def _profile(self, vx: FloatA, h: FloatA, target: IntA):
@@ -655,32 +659,53 @@ class LayerSwitcher:
         """The state after ``n_steps`` steps if nobody starts a switch: the aircraft in a
         layer under the gradient CPF (the simulator's fields, comfort filter and limits;
         goals held where they are now), running switches along their plans and handed
-        back when done. A copy; ``st`` is not changed."""
-        from uamopt.control.cpf_gradient import (
-            CpfGradientPolicy,
-            evaluate_fields,
-            limit_acceleration,
-        )
+        back when done. A copy; ``st`` is not changed.
+
+        Incremental and exact: each step is a function of the state alone (and of this
+        switcher's scenario, frozen), so a flight from a state identical bit for bit to
+        one the last flight passed through (:meth:`uamopt.fleet.SimState.identical`: every
+        field, step included) goes on from there; only the steps beyond the last flight
+        are flown. Decisions come every step while there are conflicts, and from one to
+        the next the simulator flies the same steps unless a switch starts (or a planner
+        moves the goals, or an aircraft leaves): then the states differ and the flight is
+        flown from ``st``. The stored states are copies made here, and a copy is
+        returned, so nothing outside can change them."""
+        from uamopt.control.cpf_gradient import CpfGradientPolicy
+
+        flight = self._flight
+        i = st.step - flight[0].step if flight else -1
+        if not (0 <= i < len(flight) and flight[i].identical(st)):
+            flight, i = [st.copy()], 0
+        flight = flight[i:]
+        if len(flight) <= n_steps:
+            policy = CpfGradientPolicy(self.sc)
+            while len(flight) <= n_steps:
+                s = flight[-1].copy()
+                self._fly_step(s, policy)
+                flight.append(s)
+        self._flight = flight
+        return flight[n_steps].copy()
+
+    def _fly_step(self, s: SimState, policy) -> None:
+        """One step of :meth:`flown`, in place: the simulator's step with nobody starting
+        a switch (``policy``: a :class:`~uamopt.control.cpf_gradient.CpfGradientPolicy`)."""
+        from uamopt.control.cpf_gradient import evaluate_fields, limit_acceleration
         from uamopt.physics.kinematics import double_integrator_step
 
         sc, dt = self.sc, self.dt
-        s = st.copy()
-        policy = CpfGradientPolicy(sc)
-        for _ in range(n_steps):
-            ds = d_safe_of(s.vel[:, 0], sc)
-            fields = evaluate_fields(s.pos, s.vel, s.layer, s.in_layer, s.goal, sc, ds)
-            inl = s.in_layer
-            a = limit_acceleration(np.where(inl[:, None], policy(s, fields), 0.0), s.vel, dt,
-                                   self.a_max, sc.dynamics.v_max_mps)
-            sw = s.sw_state == SWITCHING
-            a = np.where(sw[:, None], self.accelerations(s), a)
-            a[~s.active] = 0.0
-            s.accel_prev = a.copy()
-            act = s.active
-            s.pos[act], s.vel[act] = double_integrator_step(s.pos[act], s.vel[act], a[act], dt)
-            s.step += 1
-            self.advance(s, 0.0)
-        return s
+        ds = d_safe_of(s.vel[:, 0], sc)
+        fields = evaluate_fields(s.pos, s.vel, s.layer, s.in_layer, s.goal, sc, ds)
+        inl = s.in_layer
+        a = limit_acceleration(np.where(inl[:, None], policy(s, fields), 0.0), s.vel, dt,
+                               self.a_max, sc.dynamics.v_max_mps)
+        sw = s.sw_state == SWITCHING
+        a = np.where(sw[:, None], self.accelerations(s), a)
+        a[~s.active] = 0.0
+        s.accel_prev = a.copy()
+        act = s.active
+        s.pos[act], s.vel[act] = double_integrator_step(s.pos[act], s.vel[act], a[act], dt)
+        s.step += 1
+        self.advance(s, 0.0)
 
     @staticmethod
     def _superseded(oc: IntA, ol: IntA, od: IntA, now_ok: BoolA) -> BoolA:
