@@ -1,7 +1,9 @@
 """The vectorised chain walk of :class:`uamopt.control.layer_switch.LayerSwitcher`
 against the former implementation, kept here as the reference: a Python loop per level
 over the possible neighbours (``_possible_neighbours``, ``speed_envelope``,
-``_repelled``) and a ``departure_blockers`` that recomputes the arrival blockers.
+``_repelled``), a ``departure_blockers`` that recomputes the arrival blockers, one pass of
+the arrival check per ``gone`` (nothing shared) and a ``flown`` that flies every flight
+from its state (no flight kept from the last call).
 Everything must agree bit for bit: the reach tables, and every decision of the
 ``assignment`` policy (targets, predicted times, the MILP's size) on random traffic and
 on the states of a dense flight."""
@@ -26,8 +28,16 @@ class FormerSwitcher(LayerSwitcher):
     takes the levels through ``_possible_neighbours``, ``speed_envelope`` and
     ``_repelled``."""
 
-    def departure_blockers(self, st, idx, tgt, gone, blockers=None):
+    def departure_blockers(self, st, idx, tgt, gone, blockers=None, widened=None):
         return super().departure_blockers(st, idx, tgt, gone)  # recomputes the blockers
+
+    def arrival_blocker_sets(self, st, idx, tgt, gones):  # one pass per gone: nothing shared
+        return [super(FormerSwitcher, self).arrival_blocker_sets(st, idx, tgt, (g,))[0]
+                for g in gones]
+
+    def flown(self, st, n_steps):  # always from st (no flight kept from the last call)
+        self._flight = []
+        return super().flown(st, n_steps)
 
     def _possible_neighbours(self, st, gone):
         key = effective_layers(st.layer, st.in_layer)

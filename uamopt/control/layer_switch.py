@@ -73,6 +73,7 @@ State machine per aircraft (columns of :class:`uamopt.fleet.SimState`)::
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -233,11 +234,18 @@ class LayerSwitcher:
         ``gone``: aircraft that may leave their layer at this instant (the candidates of an
         assignment decision); the members' reach then covers any of them leaving
         (:meth:`member_reach`), see :meth:`departure_blockers`."""
-        out_r: list[IntA] = [np.zeros(0, dtype=np.int64)]
-        out_j: list[IntA] = [np.zeros(0, dtype=np.int64)]
+        return self.arrival_blocker_sets(st, idx, tgt, (gone,))[0]
+
+    def arrival_blocker_sets(self, st: SimState, idx: IntA, tgt: IntA,
+                             gones: Sequence[BoolA | None]) -> list[tuple[IntA, IntA]]:
+        """:meth:`arrival_blockers` of ``(st, idx, tgt)`` for each ``gone`` of ``gones``, in
+        one pass: the landing points, the predicted members and their order along each
+        layer do not depend on ``gone`` and are computed once (an ``assignment`` decision
+        needs both ``None`` and its candidates)."""
+        e = np.zeros(0, dtype=np.int64)
         valid = np.flatnonzero(tgt >= 0)
         if not valid.size:
-            return out_r[0], out_j[0]
+            return [(e, e.copy()) for _ in gones]
         iv, tv = idx[valid], tgt[valid]
         T, x_arr = self.landing(st, iv, tv)
         ds_own = d_safe_of(self.speeds[tv], self.sc)  # i as follower
@@ -249,45 +257,49 @@ class LayerSwitcher:
         vl_k = self.speeds[st.target[ks]]
         e_k = st.pos[ks, 0] + st.vel[ks, 0] * R + 0.5 * st.sw_ax[ks] * R * R
         kT = np.rint(T / self.dt).astype(np.int64)
-        D_lo, D_hi, v_top = self.member_reach(st, int(kT.max()), gone)
+        reaches = [self.member_reach(st, int(kT.max()), g) for g in gones]
         il = np.flatnonzero(inl)
         m_lay = np.concatenate([st.layer[il], st.target[ks]])
         m_x0 = np.concatenate([st.pos[il, 0], e_k - vl_k * R])
         m_src = np.concatenate([il, np.full(ks.size, -1)])  # reach table column; -1: plan
-        m_v = np.concatenate([v_top[il], vl_k])  # fastest speed: its d_safe as follower
+        outs: list[tuple[list[IntA], list[IntA]]] = [([e], [e]) for _ in gones]
         for L in np.unique(tv):  # few layers
             q = np.flatnonzero(tv == L)
             m = m_lay == L
             if not np.any(m):
                 continue
-            x0, src, vm = m_x0[m], m_src[m], m_v[m]
-            order = np.argsort(x0, kind="stable")
-            x0, src, vm = x0[order], src[order], vm[order]
-            ds_m = d_safe_of(vm, self.sc)  # a member as follower, at its fastest
-            d_max = float(max(ds_own[q].max(), ds_m.max()))
-            k_end = int(kT[q].max())
-            far = np.where(src >= 0, D_hi[k_end, np.maximum(src, 0)], vm * T[q].max())
-            near = np.where(src >= 0, D_lo[0, np.maximum(src, 0)], 0.0)
-            # any member that could be within d_max at T: x0 in [x* - d - D_hi, x* + d - D_lo]
-            lo = np.searchsorted(x0, x_arr[q] - d_max - far.max() - 1e-9, side="left")
-            hi = np.searchsorted(x0, x_arr[q] + d_max - near.min() + 1e-9, side="right")
-            cnt = hi - lo
-            if not np.any(cnt):
-                continue
-            r = np.repeat(np.arange(q.size), cnt)  # request of each candidate
-            j = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
-            # the member's predicted interval relative to the landing point
-            kr, sj = kT[q][r], np.maximum(src[j], 0)
-            plan_d = vm[j] * T[q][r]
-            rel_lo = x0[j] + np.where(src[j] >= 0, D_lo[kr, sj], plan_d) - x_arr[q][r]
-            rel_hi = x0[j] + np.where(src[j] >= 0, D_hi[kr, sj], plan_d) - x_arr[q][r]
-            hit = (rel_lo < ds_own[q][r]) & (rel_hi > -ds_m[j])
-            out_r.append(valid[q[r[hit]]])
-            out_j.append(src[j[hit]])
-        return np.concatenate(out_r), np.concatenate(out_j)
+            order = np.argsort(m_x0[m], kind="stable")
+            x0, src = m_x0[m][order], m_src[m][order]
+            for (D_lo, D_hi, v_top), (out_r, out_j) in zip(reaches, outs):
+                # fastest speed: its d_safe as follower
+                vm = np.concatenate([v_top[il], vl_k])[m][order]
+                ds_m = d_safe_of(vm, self.sc)  # a member as follower, at its fastest
+                d_max = float(max(ds_own[q].max(), ds_m.max()))
+                k_end = int(kT[q].max())
+                far = np.where(src >= 0, D_hi[k_end, np.maximum(src, 0)], vm * T[q].max())
+                near = np.where(src >= 0, D_lo[0, np.maximum(src, 0)], 0.0)
+                # any member that could be within d_max at T: x0 in [x* - d - D_hi, x* + d - D_lo]
+                lo = np.searchsorted(x0, x_arr[q] - d_max - far.max() - 1e-9, side="left")
+                hi = np.searchsorted(x0, x_arr[q] + d_max - near.min() + 1e-9, side="right")
+                cnt = hi - lo
+                if not np.any(cnt):
+                    continue
+                r = np.repeat(np.arange(q.size), cnt)  # request of each candidate
+                j = (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+                     + np.repeat(lo, cnt))
+                # the member's predicted interval relative to the landing point
+                kr, sj = kT[q][r], np.maximum(src[j], 0)
+                plan_d = vm[j] * T[q][r]
+                rel_lo = x0[j] + np.where(src[j] >= 0, D_lo[kr, sj], plan_d) - x_arr[q][r]
+                rel_hi = x0[j] + np.where(src[j] >= 0, D_hi[kr, sj], plan_d) - x_arr[q][r]
+                hit = (rel_lo < ds_own[q][r]) & (rel_hi > -ds_m[j])
+                out_r.append(valid[q[r[hit]]])
+                out_j.append(src[j[hit]])
+        return [(np.concatenate(r_), np.concatenate(j_)) for r_, j_ in outs]
 
     def departure_blockers(self, st: SimState, idx: IntA, tgt: IntA, gone: BoolA,
-                           blockers: tuple[IntA, IntA] | None = None
+                           blockers: tuple[IntA, IntA] | None = None,
+                           widened: tuple[IntA, IntA] | None = None
                            ) -> tuple[IntA, IntA, IntA]:
         """Leader-departure rule (``assignment``, docs/assumptions.md A24): landing slots
         free by :meth:`arrival_blockers` that a member of the target layer may take if
@@ -304,12 +316,13 @@ class LayerSwitcher:
         judged free with. The widened reach covers every subset of ``gone`` leaving, so a
         pair not returned is free whoever leaves.
 
-        ``blockers``: :meth:`arrival_blockers` of ``(st, idx, tgt)`` if the caller has it."""
+        ``blockers``, ``widened``: :meth:`arrival_blockers` of ``(st, idx, tgt)`` and of
+        ``(st, idx, tgt, gone)`` if the caller has them."""
         e = np.zeros(0, dtype=np.int64)
         if not np.any(gone):
             return e, e.copy(), e.copy()
         r0, j0 = blockers if blockers is not None else self.arrival_blockers(st, idx, tgt)
-        r1, j1 = self.arrival_blockers(st, idx, tgt, gone)
+        r1, j1 = widened if widened is not None else self.arrival_blockers(st, idx, tgt, gone)
         m = st.n + 1  # pair codes; blocker -1 (a running switch) is never widened
         keep = (j1 >= 0) & ~np.isin(r1 * m + j1 + 1, r0 * m + j0 + 1)
         r1, j1 = r1[keep], j1[keep]
@@ -509,14 +522,19 @@ class LayerSwitcher:
                     break
                 groups.append((k, self.flown(st, k)))
             s_k = groups[-1][1]
-            r_k, b_k = self.arrival_blockers(s_k, cand[oc_k], ol_k)
+            # the blockers with the members' current neighbours, and with any of gone
+            # leaving (the leader-departure rule), in one pass
+            (r_k, b_k), (w_r, w_j) = self.arrival_blocker_sets(s_k, cand[oc_k], ol_k,
+                                                               (None, gone))
             if k:  # a deferred option blocked by a non-candidate is dropped at once
                 out = np.zeros(oc_k.size, dtype=bool)
                 out[r_k[(b_k < 0) | (where[np.maximum(b_k, 0)] < 0)]] = True
                 renum_k = np.cumsum(~out) - 1
                 r_k, b_k = renum_k[r_k[~out[r_k]]], b_k[~out[r_k]]
+                w_r, w_j = renum_k[w_r[~out[w_r]]], w_j[~out[w_r]]  # each request on its own
                 oc_k, ol_k = oc_k[~out], ol_k[~out]
-            dr_k, dj_k, dc_k = self.departure_blockers(s_k, cand[oc_k], ol_k, gone, (r_k, b_k))
+            dr_k, dj_k, dc_k = self.departure_blockers(s_k, cand[oc_k], ol_k, gone, (r_k, b_k),
+                                                       (w_r, w_j))
             g_c.append(oc_k)
             g_l.append(ol_k)
             g_d.append(np.full(oc_k.size, k, dtype=np.int64))
