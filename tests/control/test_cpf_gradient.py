@@ -8,6 +8,7 @@ from uamopt.control.cpf_gradient import (
     consensus_acceleration,
     evaluate_fields,
     limit_acceleration,
+    repulsion_magnitude,
     total_potential,
 )
 from uamopt.scenario import Scenario
@@ -86,3 +87,28 @@ def test_limits() -> None:
     vn = v + 0.1 * out
     assert np.all(np.linalg.norm(vn, axis=1) <= 70.0 + 1e-9)
     assert np.all(vn[:, 0] >= -1e-12)
+
+
+def test_repulsion_magnitude_is_the_fields_own() -> None:
+    """repulsion_magnitude against central differences of w_repu (1/d - 1/d_safe)^2 in the
+    gap, and against the repulsive acceleration evaluate_fields gives an isolated pair
+    (the follower braked, the leader pushed by the same amount); 0 at and beyond d_safe."""
+    rng = np.random.default_rng(5)
+    w = SC.cpf.w_repu
+    ds = rng.uniform(60.0, 130.0, 200)
+    d = 1.0 + (ds - 2.0) * rng.uniform(0.01, 0.999, 200)  # inside d_safe, beyond the clamp
+    h = 1e-4 * d
+    pot = lambda g: w * (1.0 / g - 1.0 / ds) ** 2  # noqa: E731
+    fd = -(pot(d + h) - pot(d - h)) / (2 * h)  # the field falls as the gap opens
+    np.testing.assert_allclose(repulsion_magnitude(d, ds, w), fd, rtol=1e-6)
+    assert np.all(repulsion_magnitude(ds, ds, w) == 0) and np.all(
+        repulsion_magnitude(ds + 1.0, ds, w) == 0)
+    for gap in (0.3, 17.0, 50.0, 71.0):
+        x = np.array([1000.0, 1000.0 + gap])
+        pos = np.column_stack([x, np.full(2, SC.layers.heights_m[1])])
+        vel = np.column_stack([np.full(2, SC.layers.speeds_mps[1]), np.zeros(2)])
+        f = evaluate_fields(pos, vel, np.array([1, 1]), np.array([True, True]),
+                            np.full((2, 2), np.nan), SC)
+        a_rep = -w * f.grad[:, 2, 0]
+        want = repulsion_magnitude(np.array([gap]), f.d_safe[:1], w)[0]
+        np.testing.assert_allclose(a_rep, [-want, want], rtol=1e-12)

@@ -238,7 +238,9 @@ def test_gap_checked_aborts_a_request_whose_gap_closed() -> None:
 def _reach_by_hand(sc, st, i: int, t: float) -> tuple[float, float, float]:
     """Member i's displacement bounds after t [s] and its fastest speed, stepped by hand:
     speed band (own, neighbours', the attraction/stable balance), acceleration ramp of the
-    comfort filter (lifted in conflict), a_max, zero-order hold."""
+    comfort filter (lifted in conflict), a_max, zero-order hold; then the repulsive
+    field's loss / gain against flying on at its speed (half the way to d_safe, or the
+    field's lag), within braking to a stop / accelerating to v_max at a_max."""
     dt, a_max = sc.time.dt_s, sc.dynamics.a_max_mps2
     x, v = st.pos[:, 0], st.vel[:, 0]
     same = [j for j in range(st.n) if j != i and st.active[j] and st.sw_state[j] != SWITCHING
@@ -252,19 +254,39 @@ def _reach_by_hand(sc, st, i: int, t: float) -> tuple[float, float, float]:
     e = max((x[f] - x[i]) - ds_i, 0.0) if f is not None else 0.0
     v_eq = min(sc.layers.speeds_mps[st.layer[i]] + sc.cpf.w_attr / sc.cpf.w_stab * e,
                sc.dynamics.v_max_mps)
-    v_hi, v_lo = max(band + [v_eq]), max(min(band), 0.0)
-    repelled = (f is not None and x[f] - x[i] < ds_i) or (
-        r is not None and x[i] - x[r] < d_safe_of(np.array([v[r]]), sc)[0])
+    v_hi, v_lo = max(band + [v_eq]), max(min(band + [v_eq]), 0.0)
+
+    def field(gap: float, ds: float) -> tuple[float, float]:  # (d_safe - gap, |a| of F_repu)
+        if gap >= ds:
+            return 0.0, 0.0
+        d = max(gap, 1.0)
+        return ds - gap, sc.cpf.w_repu * 2.0 * (1.0 / d - 1.0 / ds) / (d * d)
+
+    c_f, a_f = field(x[f] - x[i], ds_i) if f is not None else (0.0, 0.0)
+    c_r, a_r = field(x[i] - x[r], d_safe_of(np.array([v[r]]), sc)[0]) if r is not None \
+        else (0.0, 0.0)
+    repelled = c_f > 0 or c_r > 0
     jdt = np.inf if repelled else sc.cpf.jerk_max_mps3 * dt
     a0 = min(max(st.accel_prev[i, 0], -a_max), a_max)
+    n = int(round(t / dt))
     out = []
     for sign, cap in ((1.0, v_hi), (-1.0, v_lo)):
-        vv, d = v[i], 0.0
-        for k in range(int(round(t / dt))):
+        vv, d, d_hard, v_hard = v[i], 0.0, 0.0, v[i]
+        for k in range(n):
             a = sign * min(sign * a0 + (k + 1) * jdt, a_max)
             v_next = min(vv + a * dt, cap) if sign > 0 else max(vv + a * dt, cap)
             d += 0.5 * (vv + v_next) * dt
             vv = v_next
+            h_next = min(v_hard + a_max * dt, sc.dynamics.v_max_mps) if sign > 0 \
+                else max(v_hard - a_max * dt, 0.0)
+            d_hard += 0.5 * (v_hard + h_next) * dt
+            v_hard = h_next
+        tau = 1.0 / (2.0 * sc.cpf.w_stab)
+        lag = tau * (t - tau * (1.0 - np.exp(-t / tau)))
+        if sign > 0 and c_r > 0:
+            d = min(d_hard, max(d, v[i] * t + min(c_r / 2, a_r * lag)))
+        if sign < 0 and c_f > 0:
+            d = max(d_hard, min(d, v[i] * t - min(c_f / 2, a_f * lag)))
         out.append(d)
     return out[1], out[0], v_hi
 
@@ -354,6 +376,63 @@ def test_member_reach_covers_the_flown_displacements() -> None:
         total += st.n
     assert inside >= 0.9 * total
     assert const <= 0.5 * total  # constant speed would not do
+
+
+def _fly_alone(m: int, dv: float, n_states: int, seed: int):
+    """Monte-Carlo of the repulsive field's reach: ``m`` aircraft alone in each flight
+    layer, each gap uniform in [1 m, d_safe), speeds within ``dv`` of the layer's, random
+    last accelerations; flown 9.3 s by the simulator's own CPF flight
+    (:meth:`LayerSwitcher.flown`). Returns, per aircraft, the largest distance outside
+    the reach over every step, with the repulsive field and without it (the envelope
+    alone: the same scenario with ``w_repu = 0``), and whether it is repelled now."""
+    def scenario(w_repu: float | None = None) -> Scenario:
+        return Scenario.model_validate({
+            "airspace": {"x_max_m": 1e5}, "layer_switching": {"policy": "assignment"},
+            **({"cpf": {"w_repu": w_repu}} if w_repu is not None else {}),
+            "aircraft": {"allow_start_in_conflict": True,
+                         "list": [{"x_m": 100.0 + 10.0 * j, "layer": L}
+                                  for L in (1, 2) for j in range(m)]}})
+    sc = scenario()
+    sw, sw_env = LayerSwitcher(sc), LayerSwitcher(scenario(0.0))
+    rng = np.random.default_rng(seed)
+    K = 93
+    out, out_env, repelled = [], [], []
+    for _ in range(n_states):
+        st = initial_state(sc)
+        st.vel[:, 0] = np.asarray(sc.layers.speeds_mps)[st.layer] + rng.uniform(-dv, dv, st.n)
+        ds = d_safe_of(st.vel[:, 0], sc)
+        for L in range(2):
+            x = 100.0
+            for j in range(L * m, (L + 1) * m):
+                st.pos[j, 0] = x
+                x += rng.uniform(1.0, ds[j])
+        st.accel_prev[:, 0] = rng.uniform(-2, 2, st.n)
+        reach = [sw.member_reach(st, K), sw_env.member_reach(st, K)]
+        c_f, c_r, _, _ = sw._repulsion(st, sw._possible_neighbours(st, None))
+        worst = np.full((2, st.n), -np.inf)
+        s, x0 = st, st.pos[:, 0].copy()
+        for k in range(1, K + 1):
+            s = sw.flown(s, 1)
+            moved = s.pos[:, 0] - x0
+            for w, (lo, hi, _) in zip(worst, reach, strict=True):
+                np.maximum(w, np.maximum(lo[k] - moved, moved - hi[k]), out=w)
+        out.append(worst[0])
+        out_env.append(worst[1])
+        repelled.append((c_f > 0) | (c_r > 0))
+    return np.concatenate(out), np.concatenate(out_env), np.concatenate(repelled)
+
+
+def test_member_reach_covers_a_repelled_pair_flown_alone() -> None:
+    """The repulsive field's loss / gain (member_reach) against the flight of a repelled
+    pair: at the layer's speed every step of every pair is inside (within 1 m; the
+    envelope alone holds ~6 %); with speeds +-3 m/s apart ~80 % (the envelope alone
+    ~28 %: a closing pair first matches speeds); chains of three share their openings
+    unevenly (~75 %, docs/simulator.md)."""
+    out, env, rep = _fly_alone(2, 0.0, 8, 1)
+    assert np.all(rep) and np.all(out <= 1.0)
+    assert np.mean(env <= 1.0) < 0.2
+    out, env, rep = _fly_alone(2, 3.0, 8, 2)
+    assert np.all(rep) and np.mean(out <= 1.0) >= 0.7 > 0.4 >= np.mean(env <= 1.0)
 
 
 def test_departure_reach_covers_every_subset_leaving() -> None:
@@ -488,3 +567,33 @@ def test_deferred_options_only_where_switching_now_is_not_possible() -> None:
     got = LayerSwitcher._superseded(oc, ol, od, now_ok)
     # (0, 2) and (1, 2) later: superseded; (2, 1): no option now; (0, 1): now not possible
     np.testing.assert_array_equal(got, [False, False, False, True, True, False, False])
+
+
+def test_a_member_braked_by_the_repulsive_field_blocks_the_slot_behind_it(monkeypatch) -> None:
+    """problems/scenario/overcrowded.toml at t = 0.1 s: aircraft 12 starts 0.32 m behind
+    13, and the repulsive field brakes it below every neighbour's speed (45 -> 33 m/s).
+    Switching 31 down then would touch down 9.3 s later 13.8 m behind 12 (planner
+    lattice; 53.6 m with planner none, d_safe 72 m). Its reach now covers that braking,
+    so 12 blocks the slot; the envelope alone (w_repu = 0) does not see it."""
+    import copy
+    from pathlib import Path
+
+    from uamopt.scenario import load
+    from uamopt.sim import Simulator
+
+    sc = load(Path(__file__).parents[2] / "problems/scenario/overcrowded.toml")
+    sc = sc.model_copy(update={"time": sc.time.model_copy(update={"duration_s": 0.2})})
+    states: list = []
+    decide = LayerSwitcher.decide  # the decision states of the first two steps
+    monkeypatch.setattr(LayerSwitcher, "decide", lambda self, st, *args: (
+        states.append(copy.deepcopy(st)), decide(self, st, *args))[1])
+    Simulator(sc, planner="none", seed=0).run()
+    st = next(s for s in states if s.step == 1)
+    assert st.sw_state[31] != SWITCHING and st.layer[31] == 2 and st.layer[12] == 1
+    assert 0 < st.pos[13, 0] - st.pos[12, 0] < 5.0 and st.vel[12, 0] < 45.0
+    sw = LayerSwitcher(sc)
+    _, blockers = sw.arrival_blockers(st, np.array([31]), np.array([1]))
+    assert 12 in blockers
+    envelope = LayerSwitcher(sc.model_copy(update={"cpf": sc.cpf.model_copy(update={"w_repu": 0.0})}))
+    _, blockers = envelope.arrival_blockers(st, np.array([31]), np.array([1]))
+    assert 12 not in blockers

@@ -1,7 +1,7 @@
 """The vectorised chain walk of :class:`uamopt.control.layer_switch.LayerSwitcher`
 against the former implementation, kept here as the reference: a Python loop per level
 over the possible neighbours (``_possible_neighbours``, ``speed_envelope``,
-``_repelled``), a ``departure_blockers`` that recomputes the arrival blockers, one pass of
+``_repulsion``), a ``departure_blockers`` that recomputes the arrival blockers, one pass of
 the arrival check per ``gone`` (nothing shared) and a ``flown`` that flies every flight
 from its state (no flight kept from the last call).
 Everything must agree bit for bit: the reach tables, and every decision of the
@@ -24,9 +24,10 @@ from uamopt.sim import Simulator
 
 
 class FormerSwitcher(LayerSwitcher):
-    """The walk level by level, as it was (main f4d72b1); ``member_reach`` is shared and
-    takes the levels through ``_possible_neighbours``, ``speed_envelope`` and
-    ``_repelled``."""
+    """The walk level by level, as it was (main f4d72b1), with the model as it is now (the
+    balance speed bounding below too, the repulsion's gaps and magnitudes);
+    ``member_reach`` is shared and takes the levels through ``_possible_neighbours``,
+    ``speed_envelope`` and ``_repulsion``."""
 
     def departure_blockers(self, st, idx, tgt, gone, blockers=None, widened=None):
         return super().departure_blockers(st, idx, tgt, gone)  # recomputes the blockers
@@ -70,7 +71,9 @@ class FormerSwitcher(LayerSwitcher):
 
         v_lo, v_hi = v.copy(), v.copy()
         for f, ok in fronts:
-            v_hi = np.where(ok, np.maximum(v_hi, balance(f)), v_hi)
+            b = balance(f)
+            v_hi = np.where(ok, np.maximum(v_hi, b), v_hi)
+            v_lo = np.where(ok, np.minimum(v_lo, b), v_lo)
             vf = np.where(ok & (f >= 0), v[np.maximum(f, 0)], v)
             v_lo, v_hi = np.minimum(v_lo, vf), np.maximum(v_hi, vf)
         for r, ok in rears:
@@ -78,18 +81,31 @@ class FormerSwitcher(LayerSwitcher):
             v_lo, v_hi = np.minimum(v_lo, vr), np.maximum(v_hi, vr)
         return np.maximum(v_lo, 0.0), v_hi
 
-    def _repelled(self, st, neighbours):
+    def _repulsion(self, st, neighbours):
         fronts, rears = neighbours
         v = st.vel[:, 0]
         ds = d_safe_of(v, self.sc)
         x = st.pos[:, 0]
-        repelled = np.zeros(st.n, dtype=bool)
+        w = self.sc.cpf.w_repu
+        c_f, c_r, a_f, a_r = (np.zeros(st.n) for _ in range(4))
         for f, ok in fronts:
-            repelled |= ok & (f >= 0) & (x[np.maximum(f, 0)] - x < ds)
+            on = ok & (f >= 0)
+            gap = x[np.maximum(f, 0)] - x
+            c_f = np.where(on, np.maximum(c_f, ds - gap), c_f)
+            a_f = np.where(on, np.maximum(a_f, _repulsion_by_hand(gap, ds, w)), a_f)
         for r, ok in rears:
+            on = ok & (r >= 0)
             r0 = np.maximum(r, 0)
-            repelled |= ok & (r >= 0) & (x - x[r0] < d_safe_of(v[r0], self.sc))
-        return repelled
+            gap, ds_r = x - x[r0], ds[r0]
+            c_r = np.where(on, np.maximum(c_r, ds_r - gap), c_r)
+            a_r = np.where(on, np.maximum(a_r, _repulsion_by_hand(gap, ds_r, w)), a_r)
+        return c_f, c_r, a_f, a_r
+
+
+def _repulsion_by_hand(gap, ds, w):
+    """|w_repu d/dx (1/d - 1/d_safe)^2| inside d_safe, d clamped at 1 m, else 0."""
+    d = np.maximum(gap, 1.0)
+    return np.where(gap < ds, w * 2.0 * (1.0 / d - 1.0 / ds) / (d * d), 0.0)
 
 
 def _random_state(rng, n_per_layer: int, cpf: dict | None = None):

@@ -69,6 +69,7 @@ __all__ = [
     "consensus_acceleration",
     "window_velocity_sums",
     "limit_acceleration",
+    "repulsion_magnitude",
 ]
 
 _D_MIN_M = 1.0  # repulsive distances are clamped here: (1/d)^2 is singular at d = 0
@@ -242,6 +243,18 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
         accel[has_ref, 0] = goal_force[has_ref, 0] - w[2] * grad[has_ref, 2, 0]
     return FieldEval(values=values, grad=grad, weights=w, consensus=cons, accel=accel, d_safe=ds,
                      goal_force=goal_force)
+
+
+def repulsion_magnitude(gap: FloatA, d_safe: FloatA, w_repu: float) -> FloatA:
+    """|w_repu * dF_repu/dx| [m/s^2] of one adjacent pair ``gap`` [m] apart with the
+    follower's ``d_safe`` [m]: ``2 w (1/d - 1/d_safe) / d^2`` (``d`` clamped at 1 m as in
+    :func:`evaluate_fields`) inside ``d_safe``, 0 outside. The pair's two aircraft get it
+    in opposite directions (the follower braked, the leader pushed)."""
+    gap, d_safe = np.asarray(gap, dtype=float), np.asarray(d_safe, dtype=float)
+    inside = gap < d_safe
+    dc = np.maximum(np.where(inside, gap, 1.0), _D_MIN_M)
+    u = np.where(inside, 1.0 / dc - 1.0 / np.where(inside, d_safe, 1.0), 0.0)
+    return w_repu * 2.0 * u / (dc * dc)
 
 
 def _weighted_sum(w: FloatA, grad: FloatA) -> FloatA:

@@ -382,15 +382,17 @@ class LayerSwitcher:
         next seconds under the CPF (used for the layer's members by :meth:`arrival_free`).
 
         Besides its own speed: the speeds of its two same-layer neighbours (the velocity
-        consensus pulls towards them) and, upwards, the quasi-steady speed where the
-        attractive field towards its leader balances the stable field,
+        consensus pulls towards them) and the quasi-steady speed where the attractive
+        field towards its leader balances the stable field,
         ``v_n + (w_attr / w_stab) (gap - d_safe)`` (the stable field's pole, 2 w_stab, is
         fast against the attraction's, so the speed settles there within ~1 s while the
-        gap changes slowly), capped at ``v_max``; with ``w_stab = 0``, ``v_max``. The
+        gap changes slowly), capped at ``v_max``; with ``w_stab = 0``, ``v_max``. It bounds
+        both ways: an aircraft faster than it is pulled down to it (a front-most aircraft
+        pushed to 58 m/s returns to its layer's 45). The
         leader is the current one unless ``gone`` says who may leave (below): a follower
         whose leader switches away speeds up beyond this. Not a bound on every
-        policy (a goal or the QP's own weights can do more); a model of the paper's CPF
-        that the measured 8-9 s deviations stay inside.
+        policy (a goal or the QP's own weights can do more), nor of the repulsive field
+        (:meth:`member_reach` adds it); a model of the paper's CPF.
 
         ``gone``: aircraft that may leave their layer now. Each aircraft's envelope then
         also covers every neighbour it may get (the next aircraft ahead / behind that is
@@ -419,22 +421,36 @@ class LayerSwitcher:
         # max / min are exact, so reducing per owner in any grouping gives the same values
         v_hi = np.maximum(np.maximum(v, np.maximum.reduceat(np.maximum(bal, vf), fs)),
                           np.maximum.reduceat(vr, rs))
-        v_lo = np.minimum(np.minimum(v, np.minimum.reduceat(vf, fs)),
+        v_lo = np.minimum(np.minimum(v, np.minimum.reduceat(np.minimum(bal, vf), fs)),
                           np.minimum.reduceat(vr, rs))
         return np.maximum(v_lo, 0.0), v_hi
 
-    def _repelled(self, st: SimState, neighbours: tuple[Chains, Chains]) -> BoolA:
-        """Is each aircraft closer than a ``d_safe`` to any neighbour it may have
-        (:meth:`_possible_neighbours`): its own ahead, the follower's behind? There the
-        repulsive field acts and the comfort filter is lifted (:meth:`member_reach`)."""
+    def _repulsion(self, st: SimState, neighbours: tuple[Chains, Chains]
+                   ) -> tuple[FloatA, FloatA, FloatA, FloatA]:
+        """The repulsive field on each aircraft from the neighbours it may have
+        (:meth:`_possible_neighbours`): ``(c_f, c_r, A_f, A_r)``, how far inside the pair's
+        ``d_safe`` it is [m] of one ahead (``c_f``: its own ``d_safe`` minus the gap) and of
+        one behind (``c_r``: that follower's ``d_safe`` minus the gap), 0 outside, and the
+        field's magnitude there [m/s^2] (:func:`~uamopt.control.cpf_gradient.repulsion_magnitude`;
+        ``A_f`` brakes it, ``A_r`` pushes it), the largest over the possible neighbours.
+        Where ``c_f`` or ``c_r`` is positive the field acts and the comfort filter is
+        lifted (:meth:`member_reach`)."""
+        from uamopt.control.cpf_gradient import repulsion_magnitude
+
         x = st.pos[:, 0]
         ds = d_safe_of(st.vel[:, 0], self.sc)
-        repelled = np.zeros(st.n, dtype=bool)
-        (fo, f, _), (ro, r, _) = neighbours
-        f0, r0 = np.maximum(f, 0), np.maximum(r, 0)
-        repelled[fo[(f >= 0) & (x[f0] - x[fo] < ds[fo])]] = True
-        repelled[ro[(r >= 0) & (x[ro] - x[r0] < ds[r0])]] = True
-        return repelled
+        w = float(self.sc.cpf.w_repu)
+        out: list[FloatA] = []
+        for (own, nb, start), ahead in zip(neighbours, (True, False), strict=True):
+            if not own.size:
+                return np.zeros(st.n), np.zeros(st.n), np.zeros(st.n), np.zeros(st.n)
+            nb0 = np.maximum(nb, 0)
+            gap = np.where(nb >= 0, x[nb0] - x[own] if ahead else x[own] - x[nb0], np.inf)
+            d_pair = ds[own] if ahead else ds[nb0]  # the follower's d_safe
+            c = np.where(nb >= 0, d_pair - gap, 0.0)
+            out += [np.maximum(np.maximum.reduceat(c, start), 0.0),
+                    np.maximum.reduceat(repulsion_magnitude(gap, d_pair, w), start)]
+        return out[0], out[2], out[1], out[3]
 
     def member_reach(self, st: SimState, n_steps: int,
                      gone: BoolA | None = None) -> tuple[FloatA, FloatA, FloatA]:
@@ -451,6 +467,28 @@ class LayerSwitcher:
         the zero-order hold (mean of the step's end speeds times dt). ``gone``: as in
         :meth:`speed_envelope`; the filter is lifted if the aircraft is repelled by any
         neighbour it may have.
+
+        **The repulsive field** (:meth:`_repulsion`) brakes an aircraft inside ``d_safe``
+        of one ahead below every speed of the envelope (measured: 45 -> 33 m/s in 2.4 s
+        from a gap of 0.3 m) and pushes one with a follower inside ``d_safe`` above it.
+        Over ``t`` it can cost the braked one at most
+
+            lost(t) = min(c_f / 2, A_f tau (t - tau (1 - exp(-t / tau))))
+
+        of the displacement it would have flying on at its speed ``v`` (the pushed one
+        gains ``won(t)``, the same with ``c_r, A_r``): linearised along x the stable
+        field is a lag ``tau = 1 / (2 w_stab)`` on the speed (``0.5 t^2`` without it), so
+        a field of at most ``A_f`` (its value at today's gap, which opens) costs at most
+        the second term; and the field is internal to the pair (equal and opposite on
+        follower and leader), so the pair's displacements change by opposite amounts
+        whose sum is the gap's opening, which stops where the field does, at ``d_safe``:
+        each takes half of ``c_f = d_safe - gap``. The braked aircraft is then anywhere
+        down to ``min(D_lo, v t - lost)`` (the envelope's floor, or the repulsion's, not
+        both added: docs/assumptions.md A24 for what adding them costs), never below
+        braking at ``a_max`` to a stop; the pushed one up to ``max(D_hi, v t + won)``,
+        never above ``a_max`` to ``v_max``. A model, not a proof (chains of aircraft
+        inside ``d_safe`` of each other share their openings unevenly); the flown
+        displacements it covers: docs/simulator.md.
 
         Under any policy but the gradient one (``cpf_policy``: ``qp``, or a custom
         callable) the model above does not hold (the QP's attraction is two-sided, its
@@ -470,14 +508,40 @@ class LayerSwitcher:
             jerk = None
         a0 = np.clip(st.accel_prev[:, 0], -a_max, a_max)
         ramp = np.arange(1, n_steps + 1)[:, None] * (np.inf if jerk is None else jerk * dt)
-        ramp = np.where(self._repelled(st, (fronts, rears))[None, :], np.inf, ramp)
+        c_f, c_r, A_f, A_r = self._repulsion(st, (fronts, rears))
+        ramp = np.where(((c_f > 0) | (c_r > 0))[None, :], np.inf, ramp)
         a_up = np.minimum(a0[None, :] + ramp, a_max)
         a_dn = np.maximum(a0[None, :] - ramp, -a_max)
         zero = np.zeros((1, st.n))
+
+        def displacement(V: FloatA) -> FloatA:  # zero-order hold
+            return np.vstack([zero, np.cumsum(0.5 * (V[1:] + V[:-1]), axis=0) * dt])
+
         V_hi = np.minimum(v + np.vstack([zero, np.cumsum(a_up, axis=0)]) * dt, v_hi)
         V_lo = np.maximum(v + np.vstack([zero, np.cumsum(a_dn, axis=0)]) * dt, v_lo)
-        D_hi = np.vstack([zero, np.cumsum(0.5 * (V_hi[1:] + V_hi[:-1]), axis=0) * dt])
-        D_lo = np.vstack([zero, np.cumsum(0.5 * (V_lo[1:] + V_lo[:-1]), axis=0) * dt])
+        D_hi, D_lo = displacement(V_hi), displacement(V_lo)
+        if self.cpf_policy != "gradient":
+            return D_lo, D_hi, v_hi  # the hard limits already
+        braked, pushed = c_f > 0, c_r > 0
+        if not np.any(braked | pushed):
+            return D_lo, D_hi, v_hi
+        t = np.arange(n_steps + 1)[:, None] * dt
+        w_stab = sc.cpf.w_stab
+        if w_stab > 0:
+            tau = 1.0 / (2.0 * w_stab)
+            lag = tau * (t - tau * (1.0 - np.exp(-t / tau)))
+        else:
+            lag = 0.5 * t * t
+        on = v * t  # flying on at its speed
+        ka = np.arange(n_steps + 1)[:, None] * a_max * dt  # the hard limits from now
+        if np.any(braked):
+            floor = np.minimum(D_lo, on - np.minimum(0.5 * c_f, A_f * lag))
+            stop = displacement(np.maximum(v - ka, 0.0))
+            D_lo = np.where(braked, np.maximum(stop, floor), D_lo)
+        if np.any(pushed):
+            top = np.maximum(D_hi, on + np.minimum(0.5 * c_r, A_r * lag))
+            full = displacement(np.minimum(v + ka, float(sc.dynamics.v_max_mps)))
+            D_hi = np.where(pushed, np.minimum(full, top), D_hi)
         return D_lo, D_hi, v_hi
 
     def decide(self, st: SimState, pairs: tuple[IntA, IntA], d_safe: FloatA):
