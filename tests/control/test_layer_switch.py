@@ -351,9 +351,9 @@ def test_arrival_free_matches_bruteforce() -> None:
 def test_member_reach_covers_the_flown_displacements() -> None:
     """The CPF's layer traffic ends up within the reach predicted from a sample far more
     often than at constant speed (paper geometry, 20 per layer, no switching, 9.3 s ahead:
-    the length of a switch). Measured: 94-95 % inside (> 1 m out: 5-6 %) against 25-29 %
-    within 1 m of constant speed; the misses are aircraft in dense conflicts, where the
-    repulsive field brakes below every neighbour's speed (docs/simulator.md)."""
+    the length of a switch). Measured: 98.6 % inside within 1 m (91 % before the
+    repulsive field's loss / gain was part of the reach: aircraft braked by it below every
+    neighbour's speed) against 12 % within 1 m of constant speed (docs/simulator.md)."""
     from uamopt.sim import Simulator
 
     sc = Scenario.model_validate({
@@ -374,7 +374,7 @@ def test_member_reach_covers_the_flown_displacements() -> None:
         inside += int(np.sum((moved >= d_lo[K] - 1.0) & (moved <= d_hi[K] + 1.0)))
         const += int(np.sum(np.abs(moved - st.vel[:, 0] * K * sc.time.dt_s) <= 1.0))
         total += st.n
-    assert inside >= 0.9 * total
+    assert inside >= 0.97 * total
     assert const <= 0.5 * total  # constant speed would not do
 
 

@@ -246,10 +246,10 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
 
 
 def repulsion_magnitude(gap: FloatA, d_safe: FloatA, w_repu: float) -> FloatA:
-    """|w_repu * dF_repu/dx| [m/s^2] of one adjacent pair ``gap`` [m] apart with the
-    follower's ``d_safe`` [m]: ``2 w (1/d - 1/d_safe) / d^2`` (``d`` clamped at 1 m as in
-    :func:`evaluate_fields`) inside ``d_safe``, 0 outside. The pair's two aircraft get it
-    in opposite directions (the follower braked, the leader pushed)."""
+    """The magnitude of ``w_repu * dF_repu/dx`` [m/s^2] for one adjacent pair ``gap`` [m]
+    apart with the follower's ``d_safe`` [m]: ``2 w (1/d - 1/d_safe) / d^2`` (``d``
+    clamped at 1 m as in :func:`evaluate_fields`) inside ``d_safe``, 0 outside. The pair's
+    two aircraft get it in opposite directions (the follower braked, the leader pushed)."""
     gap, d_safe = np.asarray(gap, dtype=float), np.asarray(d_safe, dtype=float)
     inside = gap < d_safe
     dc = np.maximum(np.where(inside, gap, 1.0), _D_MIN_M)
