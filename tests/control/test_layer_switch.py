@@ -425,9 +425,9 @@ def _fly_alone(m: int, dv: float, n_states: int, seed: int):
 def test_member_reach_covers_a_repelled_pair_flown_alone() -> None:
     """The repulsive field's loss / gain (member_reach) against the flight of a repelled
     pair: at the layer's speed every step of every pair is inside (within 1 m; the
-    envelope alone holds ~6 %); with speeds +-3 m/s apart ~80 % (the envelope alone
-    ~28 %: a closing pair first matches speeds); chains of three share their openings
-    unevenly (~75 %, docs/simulator.md)."""
+    envelope alone holds 0-12 %); with speeds within +-3 m/s of it 75-84 % (the envelope
+    alone 28-34 %: a closing pair first matches speeds); chains of three share their
+    openings unevenly (70-81 %, docs/simulator.md "Decisions")."""
     out, env, rep = _fly_alone(2, 0.0, 8, 1)
     assert np.all(rep) and np.all(out <= 1.0)
     assert np.mean(env <= 1.0) < 0.2
