@@ -65,3 +65,23 @@ def test_a_png_drawn_once_is_the_savefig_png(tmp_path: Path) -> None:
         plt.close(f)
         path = figures.save(fig(layout), tmp_path / "x.png", dpi=120)
         assert path.read_bytes() == want.getvalue()
+
+
+def test_the_space_time_conflict_marks_are_the_traced_conflicts() -> None:
+    """The red samples of the space-time plot (read from the events) are the samples of
+    every aircraft in a conflict pair that the metrics trace from the trajectories."""
+    from uamopt.sim import Simulator, metrics
+
+    sc = scenario.load("problems/scenario/overcrowded.toml")
+    sc = sc.model_copy(update={"time": sc.time.model_copy(update={"duration_s": 8.0})})
+    log = Simulator(sc, planner="none", seed=0).run()
+    codes = metrics.trace_conflicts(log.pos, log.vel, log.active, log.d_safe,
+                                    c_vert_s=log.c_vert_s, vertical_min_m=log.vertical_min_m)
+    want = np.zeros(np.asarray(log.active).shape, dtype=bool)
+    n = want.shape[1]
+    for k, c in enumerate(codes):
+        want[k, c // n] = True
+        want[k, c % n] = True
+    got = figures.conflict_samples(log)
+    assert want.any()
+    assert np.array_equal(got, want)

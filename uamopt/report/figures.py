@@ -114,20 +114,14 @@ def plot_trajectories(flight: Any, heights_m: Sequence[float], ax: Any = None, *
 
 
 def conflict_samples(log: Any) -> np.ndarray:
-    """``[T, N]`` bool: aircraft in a conflict episode at each sample (from the events)."""
+    """``[T, N]`` bool: aircraft in a conflict episode at each sample (from the events,
+    :func:`uamopt.sim.metrics.event_episodes`)."""
+    from uamopt.sim.metrics import event_episodes
+
     m = np.zeros(np.asarray(log.active).shape, dtype=bool)
-    start: dict[tuple[int, int], int] = {}
-    last = len(m)
-    for e in log.events:
-        if "leader" not in e:
-            continue
-        key = (min(e["aircraft"], e["leader"]), max(e["aircraft"], e["leader"]))
-        if e["type"] == "conflict_start":
-            start[key] = e["step"]
-        elif e["type"] in ("conflict_end", "conflict_open_at_end"):
-            k0 = start.pop(key)
-            k1 = e["step"] if e["type"] == "conflict_end" else last
-            m[k0:k1, list(key)] = True
+    n = m.shape[1]
+    for code, k0, count in event_episodes(log.events, n, log.dt_s):
+        m[max(k0, 0):k0 + count, [code // n, code % n]] = True
     return m
 
 
