@@ -202,12 +202,8 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
     values_t[1] = ex * ex + ey * ey
     grad_t[1, 0], grad_t[1, 1] = 2.0 * ex, 2.0 * ey
     # repulsive: ahead (dd/dx_i = -1) and behind (dd/dx_i = +1)
-    rf = has_f & (d_f < ds)
-    dfc = np.maximum(np.where(rf, d_f, 1.0), _D_MIN_M)
-    u_f = np.where(rf, 1.0 / dfc - 1.0 / np.where(rf, ds, 1.0), 0.0)
-    rr = has_r & (d_r < ds_r)
-    drc = np.maximum(np.where(rr, d_r, 1.0), _D_MIN_M)
-    u_r = np.where(rr, 1.0 / drc - 1.0 / np.where(rr, ds_r, 1.0), 0.0)
+    u_f, dfc = _repulsion_terms(d_f, ds, has_f & (d_f < ds))
+    u_r, drc = _repulsion_terms(d_r, ds_r, has_r & (d_r < ds_r))
     values_t[2] = u_f * u_f + u_r * u_r
     # d/dx_i (1/d - 1/ds)^2 = 2 u * (-1/d^2) * dd/dx_i
     grad_t[2, 0] = 2.0 * u_f / (dfc * dfc) - 2.0 * u_r / (drc * drc)
@@ -245,15 +241,21 @@ def evaluate_fields(pos: FloatA, vel: FloatA, layer: NDArray[np.int64],
                      goal_force=goal_force)
 
 
+def _repulsion_terms(d: FloatA, d_safe: FloatA, inside: NDArray[np.bool_]) -> tuple[FloatA, FloatA]:
+    """``u = 1/d - 1/d_safe`` where ``inside`` (else 0) and the clamped distance ``d_c``
+    (``d`` at least 1 m where ``inside``, else 1): the repulsive term of one side of
+    every aircraft, ``F_repu = u^2`` with gradient ``2 u / d_c^2`` per unit of ``dd/dx``."""
+    dc = np.maximum(np.where(inside, d, 1.0), _D_MIN_M)
+    return np.where(inside, 1.0 / dc - 1.0 / np.where(inside, d_safe, 1.0), 0.0), dc
+
+
 def repulsion_magnitude(gap: FloatA, d_safe: FloatA, w_repu: float) -> FloatA:
     """The magnitude of ``w_repu * dF_repu/dx`` [m/s^2] for one adjacent pair ``gap`` [m]
     apart with the follower's ``d_safe`` [m]: ``2 w (1/d - 1/d_safe) / d^2`` (``d``
     clamped at 1 m as in :func:`evaluate_fields`) inside ``d_safe``, 0 outside. The pair's
     two aircraft get it in opposite directions (the follower braked, the leader pushed)."""
     gap, d_safe = np.asarray(gap, dtype=float), np.asarray(d_safe, dtype=float)
-    inside = gap < d_safe
-    dc = np.maximum(np.where(inside, gap, 1.0), _D_MIN_M)
-    u = np.where(inside, 1.0 / dc - 1.0 / np.where(inside, d_safe, 1.0), 0.0)
+    u, dc = _repulsion_terms(gap, d_safe, gap < d_safe)
     return w_repu * 2.0 * u / (dc * dc)
 
 
