@@ -11,13 +11,14 @@ scenario reaches the physics through exactly one function:
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from uamopt.physics import channel as ch
-from uamopt.physics.safety import horizontal_safe_distance
+from uamopt.physics.safety import safe_distance_at, safe_distance_coefficients
 
 #: the CPF fields, in the order of :func:`field_weights` and of every field array
 FIELD_NAMES: tuple[str, ...] = ("attr", "stab", "repu", "layer", "goal")
@@ -68,8 +69,13 @@ def interferer_from(scenario: Any) -> ch.Interferer | None:
 def d_safe_of(speed_mps: NDArray[np.float64], scenario: Any) -> NDArray[np.float64]:
     """Horizontal safe separation [m] for follower speeds ``speed_mps`` (paper eq. d^H_safe)."""
     s = scenario.safety
-    return horizontal_safe_distance(np.abs(speed_mps), s.leader_decel_mps2, s.follower_decel_mps2,
-                                    s.detect_delay_s, s.react_delay_s)
+    coef = _d_safe_coefficients(s.leader_decel_mps2, s.follower_decel_mps2, s.detect_delay_s,
+                                s.react_delay_s)
+    return safe_distance_at(np.abs(speed_mps), *coef)
+
+
+#: checked once per set of constants: d_safe_of runs dozens of times per simulated step
+_d_safe_coefficients = lru_cache(maxsize=64)(safe_distance_coefficients)
 
 
 def field_weights(scenario: Any) -> NDArray[np.float64]:

@@ -138,3 +138,18 @@ def test_identical_is_bitwise() -> None:
         else:
             getattr(other, field).flat[0] = change
         assert not st.identical(other), field
+
+
+def test_codes_in_is_isin() -> None:
+    """:func:`codes_in` (the decision's pair-code membership) is ``np.isin`` on codes >= 0,
+    empty inputs included; a negative code is refused."""
+    import pytest
+
+    from uamopt.control.layer_switch import codes_in
+
+    rng = np.random.default_rng(5)
+    for size_a, size_b, hi in ((300, 200, 20000), (5, 0, 10), (0, 4, 10), (50, 50, 3), (1, 1, 1)):
+        a, b = rng.integers(0, hi, size_a), rng.integers(0, hi, size_b)
+        np.testing.assert_array_equal(codes_in(a, b), np.isin(a, b))
+    with pytest.raises(ValueError):
+        codes_in(np.array([1, -2]), np.array([1]))

@@ -61,6 +61,26 @@ def test_dsafe_negative_speed_rejected() -> None:
         horizontal_safe_distance([-1.0, 3.0], **DEFAULT_HORIZONTAL)
 
 
+def test_dsafe_of_a_scenario_is_the_formula_bit_for_bit() -> None:
+    """:func:`uamopt.params.d_safe_of` (constants checked once, then cached) gives the
+    formula's own numbers, ``(B - b) / (2 B b) v^2 + v (t1 + t2)`` in that order, and
+    still refuses non-finite speeds."""
+    from uamopt.params import d_safe_of
+    from uamopt.scenario import Scenario
+
+    sc = Scenario.model_validate({})
+    s = sc.safety
+    B, b, t1, t2 = s.leader_decel_mps2, s.follower_decel_mps2, s.detect_delay_s, s.react_delay_s
+    v = np.random.default_rng(0).uniform(-70.0, 70.0, 500)
+    a = np.abs(v)
+    want = (B - b) / (2.0 * B * b) * a * a + a * (t1 + t2)
+    for _ in range(2):  # the second call uses the cached constants
+        assert d_safe_of(v, sc).tobytes() == want.tobytes()
+    assert d_safe_of(np.array([-0.0]), sc)[0] == 0.0
+    with pytest.raises(ValueError, match="finite"):
+        d_safe_of(np.array([40.0, np.nan]), sc)
+
+
 # ---------------------------------------------------------------- vertical
 def test_vertical_hand_cases() -> None:
     c = 2.0

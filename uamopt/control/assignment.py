@@ -105,25 +105,47 @@ class Decision:
         return self.status == 0
 
 
+#: Steps x points whose accelerations :func:`_samples` holds at once: ~30 steps at 270
+#: points, arrays that stay in cache (the fastest of 512 ... 32768 measured; all 100 steps
+#: at once, ~0.4 MB per array, was three times slower).
+_SAMPLES_CHUNK = 8192
+
+
 def _samples(pos: FloatA, vel: FloatA, plan_k: IntA, plan_n: IntA, plan_ax: FloatA,
              plan_ay: FloatA, dt: float, n_steps: int, every: int) -> tuple[FloatA, FloatA]:
     """Positions and velocities ``[S, M, 2]`` at every ``every``-th of ``n_steps`` steps
-    (and now) of points flying their switch plans (zero-order hold), all steps at once.
-
-    The same floating-point operations, in the same order, as stepping ``p += v dt +
-    a dt^2 / 2; v += a dt`` one step at a time: the running sums are ``cumsum`` (a
-    sequential accumulation), so the samples are bit for bit the loop's."""
+    (and now) of points flying their switch plans (zero-order hold): stepped ``p += v dt +
+    a dt^2 / 2; v += a dt`` one step at a time (the simulator's integration, bit for bit),
+    keeping only the samples; the accelerations of a few steps at a time
+    (:data:`_SAMPLES_CHUNK`). (Two ``cumsum`` over all steps, the same additions in the
+    same order, were three times slower: arrays of every step, out of cache.)"""
     from uamopt.physics.kinematics import SwitchPlan, schedule_accel
 
-    a = np.zeros((n_steps, pos.shape[0], 2))  # held over each step; 0 without a plan
+    m = pos.shape[0]
     on = np.flatnonzero(plan_k < plan_n)  # a plan still running
-    if on.size:
-        plan = SwitchPlan(n_steps=plan_n[on], a_x=plan_ax[on], a_y=plan_ay[on], dt=dt)
-        ax, ay, _ = schedule_accel(plan, plan_k[on][None, :] + np.arange(n_steps)[:, None])
-        a[:, on, 0], a[:, on, 1] = ax, ay
-    v = np.cumsum(np.concatenate([vel[None], a * dt]), axis=0)
-    p = np.cumsum(np.concatenate([pos[None], v[:-1] * dt + 0.5 * a * dt * dt]), axis=0)
-    return p[::every], v[::every]
+    plan = SwitchPlan(n_steps=plan_n[on], a_x=plan_ax[on], a_y=plan_ay[on], dt=dt)
+    P = np.empty((n_steps // every + 1, m, 2))
+    V = np.empty_like(P)
+    P[0], V[0] = pos, vel
+    p, v = np.array(pos, dtype=float), np.array(vel, dtype=float)
+    step = np.empty((m, 2))
+    chunk = max(1, _SAMPLES_CHUNK // max(m, 1))
+    for k0 in range(0, n_steps, chunk):
+        ks = np.arange(k0, min(n_steps, k0 + chunk))
+        a = np.zeros((ks.size, m, 2))  # held over each step; 0 without a plan
+        if on.size:
+            ax, ay, _ = schedule_accel(plan, plan_k[on][None, :] + ks[:, None])
+            a[:, on, 0], a[:, on, 1] = ax, ay
+        dv = a * dt
+        dp = 0.5 * a * dt * dt
+        for c, k in enumerate(ks.tolist()):
+            np.multiply(v, dt, out=step)
+            step += dp[c]
+            p += step
+            v += dv[c]
+            if (k + 1) % every == 0:
+                P[(k + 1) // every], V[(k + 1) // every] = p, v
+    return P, V
 
 
 def predict(pos: FloatA, vel: FloatA, active, plan_k: IntA, plan_n: IntA, plan_ax: FloatA,

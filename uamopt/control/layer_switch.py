@@ -89,7 +89,7 @@ from uamopt.physics.kinematics import (
 )
 from uamopt.physics.safety import effective_layers, layer_neighbours
 
-__all__ = ["trigger_probability", "count_within", "LayerSwitcher"]
+__all__ = ["trigger_probability", "count_within", "codes_in", "LayerSwitcher"]
 
 FloatA = NDArray[np.float64]
 IntA = NDArray[np.int64]
@@ -122,6 +122,20 @@ def count_within(key_q: IntA, x_q: FloatA, key_c: IntA, x_c: FloatA, range_m: fl
     cq = (key_q - k0) * offset + (x_q - x0)
     return (np.searchsorted(cc, cq + range_m, side="right")
             - np.searchsorted(cc, cq - range_m, side="left")).astype(np.int64)
+
+
+def codes_in(a: IntA, b: IntA) -> BoolA:
+    """``np.isin(a, b)`` for non-negative integer codes, by a lookup table as long as the
+    largest code (the pair codes of a decision: ~10^4), without ``isin``'s overhead
+    (~15x slower on the few hundred codes of a decision)."""
+    a, b = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+    if not a.size or not b.size:
+        return np.zeros(a.shape, dtype=bool)
+    if int(a.min()) < 0 or int(b.min()) < 0:
+        raise ValueError("codes_in: codes must be >= 0")
+    table = np.zeros(max(int(a.max()), int(b.max())) + 1, dtype=bool)
+    table[b] = True
+    return table[a]
 
 
 def _pair_key(a: IntA, b: IntA) -> IntA:
@@ -324,7 +338,7 @@ class LayerSwitcher:
         r0, j0 = blockers if blockers is not None else self.arrival_blockers(st, idx, tgt)
         r1, j1 = widened if widened is not None else self.arrival_blockers(st, idx, tgt, gone)
         m = st.n + 1  # pair codes; blocker -1 (a running switch) is never widened
-        keep = (j1 >= 0) & ~np.isin(r1 * m + j1 + 1, r0 * m + j0 + 1)
+        keep = (j1 >= 0) & ~codes_in(r1 * m + j1 + 1, r0 * m + j0 + 1)
         r1, j1 = r1[keep], j1[keep]
         key = effective_layers(st.layer, st.in_layer)
         front, rear = layer_neighbours(st.pos[:, 0], key)
@@ -658,7 +672,7 @@ class LayerSwitcher:
         own = j == ai[o]
         # a pair with an aircraft the option requires to leave is not predicted from that
         # aircraft staying (its own manoeuvre is checked as a ghost, below)
-        own |= np.isin(o * n + j, need_o * n + need_j)
+        own |= codes_in(o * n + j, need_o * n + need_j)
         o, j, t_o, d_o = o[~own], j[~own], tau[one][~own], dmin[one][~own]
         opt_cost = np.zeros(n_o)
         np.add.at(opt_cost, o, t_o)
@@ -700,7 +714,7 @@ class LayerSwitcher:
         has_opt = np.bincount(oc[keep], minlength=C) > 0
         j_c = where[stay_j]
         sure = (j_c < 0) | ~has_opt[np.maximum(j_c, 0)]
-        now_ok[stay_o[sure & np.isin(stay_o * n + stay_c, need_o * n + need_j)]] = False
+        now_ok[stay_o[sure & codes_in(stay_o * n + stay_c, need_o * n + need_j)]] = False
         keep &= ~self._superseded(oc, ol, od, now_ok)
         oc, ol, ai, od = oc[keep], ol[keep], ai[keep], od[keep]
         g_pos, g_vel = g_pos[keep], g_vel[keep]
@@ -794,7 +808,7 @@ class LayerSwitcher:
         """Deferred options (``od > 0``) whose candidate ``oc`` has an option into the same
         layer ``ol`` now that ``now_ok`` says it can take."""
         key = oc * 1024 + ol
-        return (od > 0) & np.isin(key, key[now_ok & (od == 0)])
+        return (od > 0) & codes_in(key, key[now_ok & (od == 0)])
 
     def _competitors(self, st: SimState, q: IntA, cand: BoolA) -> IntA:
         """Number of competing requests among ``cand`` for each aircraft in ``q`` (self excluded)."""

@@ -37,6 +37,8 @@ __all__ = [
     "DEFAULT_SAFETY",
     "DEFAULT_HORIZONTAL",
     "horizontal_safe_distance",
+    "safe_distance_coefficients",
+    "safe_distance_at",
     "vertical_safe_distance",
     "closure_cosine",
     "layer_neighbours",
@@ -102,6 +104,12 @@ def horizontal_safe_distance(
         If ``b <= 0``, ``B < b`` (formula not a valid safe separation, see module doc),
         ``t1 < 0``, ``t2 < 0`` or a speed is negative / non-finite.
     """
+    return safe_distance_at(speed_mps, *safe_distance_coefficients(B, b, t1, t2))
+
+
+def safe_distance_coefficients(B: float, b: float, t1: float, t2: float) -> tuple[float, float]:
+    """The coefficients ``((B - b) / (2 B b), t1 + t2)`` [s^2/m, s] of ``d^H_safe``, checked
+    as :func:`horizontal_safe_distance` checks them (``ValueError`` the same)."""
     B = _finite_scalar("B", B)
     b = _finite_scalar("b", b)
     t1 = _finite_scalar("t1", t1)
@@ -115,12 +123,19 @@ def horizontal_safe_distance(
         )
     if t1 < 0.0 or t2 < 0.0:
         raise ValueError(f"delays must be >= 0 s, got t1={t1}, t2={t2}")
+    return (B - b) / (2.0 * B * b), t1 + t2
+
+
+def safe_distance_at(speed_mps: ArrayLike, quad: float, lin: float) -> NDArray[np.float64]:
+    """``d^H_safe = quad v^2 + lin v`` [m] with the coefficients of
+    :func:`safe_distance_coefficients` (a caller holding them checked skips that check);
+    the speeds must be finite and ``>= 0`` (``ValueError`` otherwise)."""
     v = np.asarray(speed_mps, dtype=float)
-    if not np.all(np.isfinite(v)):
+    if not np.isfinite(v).all():
         raise ValueError("speed_mps must be finite")
-    if np.any(v < 0.0):
+    if (v < 0.0).any():
         raise ValueError("speed_mps must be >= 0 (pass the speed, not a signed velocity)")
-    return (B - b) / (2.0 * B * b) * v * v + v * (t1 + t2)
+    return quad * v * v + v * lin
 
 
 def closure_cosine(
