@@ -20,6 +20,12 @@ Reported per size: median / 95th percentile / max [ms] of the whole decision, it
 prediction part and the MILP (both ways), in wall-clock and in CPU time of this process
 (``time.process_time``; less sensitive to other jobs on a shared machine). The issue's
 target is <= 10 ms per decision at 50 per layer. Repeat and read the ranges.
+
+The decisions are replayed in their order by one switcher, as in the flight: the
+deferred options' CPF flight (:meth:`~uamopt.control.layer_switch.LayerSwitcher.flown`)
+goes on from the previous decision's when nothing changed in between (one step), and is
+flown whole after a switch started. Printed: the CPF steps flown per decision, and the
+decision time split by that (a whole flight is most of the 95th percentile).
 """
 
 from __future__ import annotations
@@ -106,10 +112,20 @@ def main() -> None:
             inner.append((time.perf_counter() - t0, time.process_time() - c0))
             return d
 
+        steps = [0]  # CPF steps the deferred options' flight took in this decision
+        fly = sw._fly_step
+
+        def counted(s, policy, fly=fly, steps=steps):
+            steps[0] += 1
+            fly(s, policy)
+
+        sw._fly_step = counted  # type: ignore[method-assign]
+        flew: list[int] = []
         worst, differ, n_ok = 0.0, 0, 0
         for rep in range(a.repeat):
             for (st, pairs, ds), kw in zip(states, calls):  # interleaved: same load for all
                 assignment.solve_assignment = timed_solve
+                steps[0] = 0
                 try:
                     c0, t0 = time.process_time(), time.perf_counter()
                     sw.decide(st, pairs, ds)
@@ -117,6 +133,7 @@ def main() -> None:
                 finally:
                     assignment.solve_assignment = solve
                 mw, mc = inner.pop()
+                flew.append(steps[0])
                 wall["decision"].append(1e3 * w)
                 cpu["decision"].append(1e3 * c)
                 wall["prediction"].append(1e3 * (w - mw))
@@ -144,6 +161,12 @@ def main() -> None:
         print(f"  {'ms median / p95 / max':<22} {'wall':>24} {'CPU':>24}")
         for k in keys:
             print(f"  {k:<22} {_fmt(wall[k]):>24} {_fmt(cpu[k]):>24}")
+        fl, dc = np.array(flew), np.array(cpu["decision"])
+        split = "; ".join(f"{lab} {np.count_nonzero(m)}, CPU median {np.median(dc[m]):.2f} ms"
+                          for lab, m in (("one step or none", fl <= 1), ("more", fl > 1))
+                          if np.any(m))
+        print(f"  CPF steps flown per decision: mean {fl.mean():.1f}, max {fl.max()}; "
+              f"decisions that flew {split}")
 
 
 if __name__ == "__main__":

@@ -98,16 +98,19 @@ class SimState:
         return SimState(**{k: (v.copy() if isinstance(v, np.ndarray) else v)
                            for k, v in self.__dict__.items()})
 
-    def identical(self, other: SimState) -> bool:
-        """Is every field of ``other`` the same as this state's, bit for bit (arrays: shape,
-        dtype and bytes, so NaN equals NaN and -0.0 differs from 0.0)? A computation that
-        reads only the state then gives the same result from either."""
+    def identical(self, other: SimState, ignore: tuple[str, ...] = ()) -> bool:
+        """Is every field of ``other`` but those named in ``ignore`` the same as this
+        state's, bit for bit (arrays: shape, dtype and bytes, so NaN equals NaN and -0.0
+        differs from 0.0)? A computation that reads only those fields then gives the same
+        result from either."""
         if self.step != other.step:
             return False
         mine, theirs = self.__dict__, other.__dict__
         if mine.keys() != theirs.keys():
             return False
         for k, v in mine.items():
+            if k in ignore:
+                continue
             w = theirs[k]
             if isinstance(v, np.ndarray):
                 if not (isinstance(w, np.ndarray) and v.shape == w.shape and v.dtype == w.dtype

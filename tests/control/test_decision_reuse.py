@@ -138,6 +138,7 @@ def test_identical_is_bitwise() -> None:
         else:
             getattr(other, field).flat[0] = change
         assert not st.identical(other), field
+        assert st.identical(other, (field,)) == (field != "step"), field  # step: always
 
 
 def test_codes_in_is_isin() -> None:
@@ -153,3 +154,57 @@ def test_codes_in_is_isin() -> None:
         np.testing.assert_array_equal(codes_in(a, b), np.isin(a, b))
     with pytest.raises(ValueError):
         codes_in(np.array([1, -2]), np.array([1]))
+
+
+def test_flown_passes_its_pass_through_fields() -> None:
+    """The fields of :data:`FLOWN_PASSES` (``server`` changes every slot) do not enter the
+    flight: changing them changes no other field of the result, the result carries the
+    given state's, and a state differing from a cached one only there reuses the cached
+    flight (one step flown) with its own values in those fields."""
+    from uamopt.control.layer_switch import FLOWN_PASSES
+
+    sc = _overcrowded(6, 2.0)
+    st = _decision_states(sc)[0]
+    rng = np.random.default_rng(2)
+    other = st.copy()
+    for k in FLOWN_PASSES:
+        arr = getattr(other, k)
+        arr[...] = rng.integers(-5, 5, arr.shape) if arr.dtype.kind == "i" else rng.normal(size=arr.shape)
+    a, b = LayerSwitcher(sc).flown(st, 10), LayerSwitcher(sc).flown(other, 10)
+    assert a.identical(b, FLOWN_PASSES) and not a.identical(b)
+    for k in FLOWN_PASSES:
+        assert getattr(b, k).tobytes() == getattr(other, k).tobytes()
+    sw = LayerSwitcher(sc)
+    n = _count_steps(sw)
+    sw.flown(st, 10)
+    st1 = sw.flown(st, 1)
+    for k in FLOWN_PASSES:
+        getattr(st1, k)[...] = getattr(other, k)
+    n[0] = 0
+    got = sw.flown(st1, 10)
+    assert n[0] == 1  # the cached flight went on
+    assert got.identical(LayerSwitcher(sc).flown(st1, 10))
+
+
+def test_component_labels_are_scipys_components() -> None:
+    """:func:`component_labels` partitions like ``scipy.sparse.csgraph.connected_components``
+    (random graphs: sparse, chains, dense, none), each label its component's smallest
+    node."""
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
+
+    from uamopt.control.assignment import component_labels
+
+    rng = np.random.default_rng(9)
+    cases = [(60, rng.integers(0, 60, (2, 40))), (50, np.array([np.arange(49), np.arange(1, 50)])),
+             (30, rng.integers(0, 30, (2, 300))), (7, np.zeros((2, 0), dtype=np.int64)),
+             (1, np.zeros((2, 1), dtype=np.int64))]
+    for n, (e1, e2) in cases:
+        got = component_labels(n, e1, e2)
+        _, want = connected_components(sparse.coo_array((np.ones(e1.size), (e1, e2)),
+                                                        shape=(n, n)), directed=False)
+        # the same partition: a label per component, one-to-one
+        pairs = set(zip(got.tolist(), want.tolist(), strict=True))
+        assert len(pairs) == len(set(got.tolist())) == len(set(want.tolist()))
+        for lab in set(got.tolist()):
+            assert lab == int(np.flatnonzero(got == lab).min())

@@ -72,10 +72,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse.csgraph import connected_components
 
-__all__ = ["ENUMERATE_MAX", "SAMPLE_S", "Decision", "possible_options", "predict",
-           "solve_assignment"]
+__all__ = ["ENUMERATE_MAX", "SAMPLE_S", "Decision", "component_labels", "possible_options",
+           "predict", "solve_assignment"]
 
 FloatA = NDArray[np.float64]
 IntA = NDArray[np.int64]
@@ -511,6 +510,26 @@ def _with_deferred(opt: IntA, who: IntA, opt_c: IntA, deferred) -> IntA:
     return np.stack([np.repeat(opt, cnt), dl[at]], axis=1).astype(np.int64)
 
 
+def component_labels(n: int, e1: IntA, e2: IntA) -> IntA:
+    """Connected components of the undirected graph on ``n`` nodes with edges ``(e1, e2)``:
+    each node's label is the smallest node of its component. Hooking every edge's ends on
+    the smaller label, then pointer jumping, until nothing changes (a few rounds on a
+    decision's graph; ``scipy``'s ``connected_components`` with its sparse graph built
+    costs more than the whole MILP by parts)."""
+    lab = np.arange(n)
+    if not np.size(e1):
+        return lab
+    while True:
+        low = np.minimum(lab[e1], lab[e2])
+        new = lab.copy()
+        np.minimum.at(new, e1, low)
+        np.minimum.at(new, e2, low)
+        new = new[new]
+        if np.array_equal(new, lab):
+            return lab
+        lab = new
+
+
 def _solve_by_parts(x: FloatA, stay_cost: FloatA, opt_c: IntA, cost_s: FloatA, ci: IntA,
                     cj: IntA, tau: FloatA, ex: IntA, rq: IntA, sq: IntA, time_limit_s: float,
                     parts: dict[str, int]) -> tuple[int, str]:
@@ -534,8 +553,7 @@ def _solve_by_parts(x: FloatA, stay_cost: FloatA, opt_c: IntA, cost_s: FloatA, c
     # 3. components of the free candidates
     e1 = np.concatenate([ci[pair_on], opt_c[ex[:, 0]], opt_c[rq[:, 0]], opt_c[sq[:, 0]], sj[:, 1]])
     e2 = np.concatenate([cj[pair_on], opt_c[ex[:, 1]], rq[:, 1], sq[:, 1], sj[:, 2]])
-    graph = sparse.coo_array((np.ones(e1.size), (e1, e2)), shape=(C, C))
-    _, comp = connected_components(graph, directed=False)
+    comp = component_labels(C, e1, e2)
     stay = ~free  # sure stayers
     on = np.zeros(n_o, dtype=bool)
     fr = np.flatnonzero(free)

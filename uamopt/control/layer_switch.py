@@ -94,6 +94,11 @@ __all__ = ["trigger_probability", "count_within", "codes_in", "LayerSwitcher"]
 FloatA = NDArray[np.float64]
 IntA = NDArray[np.int64]
 BoolA = NDArray[np.bool_]
+#: Fields of :class:`~uamopt.fleet.SimState` that a step of :meth:`LayerSwitcher.flown`
+#: neither reads nor writes (no goal reference, no planner, no back-off): they pass
+#: through its flight unchanged, so its reuse of the last flight does not compare them
+#: (``server`` changes every slot). Tested: changing them changes nothing else.
+FLOWN_PASSES = ("server", "backoff", "goal_due", "ref_t0", "ref_x0", "ref_v0", "layer_speed")
 #: Possible neighbours of :meth:`LayerSwitcher._possible_neighbours`, one side:
 #: ``(owner, neighbour, start)``.
 Chains = tuple[IntA, IntA, IntA]
@@ -760,17 +765,18 @@ class LayerSwitcher:
         Incremental and exact: each step is a function of the state alone (and of this
         switcher's scenario, frozen), so a flight from a state identical bit for bit to
         one the last flight passed through (:meth:`uamopt.fleet.SimState.identical`: every
-        field, step included) goes on from there; only the steps beyond the last flight
-        are flown. Decisions come every step while there are conflicts, and from one to
-        the next the simulator flies the same steps unless a switch starts (or a planner
-        moves the goals, or an aircraft leaves): then the states differ and the flight is
-        flown from ``st``. The stored states are copies made here, and a copy is
-        returned, so nothing outside can change them."""
+        field, step included, but those of :data:`FLOWN_PASSES`, which a step neither
+        reads nor writes and the result takes from ``st``) goes on from there; only the
+        steps beyond the last flight are flown. Decisions come every step while there are
+        conflicts, and from one to the next the simulator flies the same steps unless a
+        switch starts (or a planner moves the goals, or an aircraft leaves): then the
+        states differ and the flight is flown from ``st``. The stored states are copies
+        made here, and a copy is returned, so nothing outside can change them."""
         from uamopt.control.cpf_gradient import CpfGradientPolicy
 
         flight = self._flight
         i = st.step - flight[0].step if flight else -1
-        if not (0 <= i < len(flight) and flight[i].identical(st)):
+        if not (0 <= i < len(flight) and flight[i].identical(st, FLOWN_PASSES)):
             flight, i = [st.copy()], 0
         flight = flight[i:]
         if len(flight) <= n_steps:
@@ -780,7 +786,10 @@ class LayerSwitcher:
                 self._fly_step(s, policy)
                 flight.append(s)
         self._flight = flight
-        return flight[n_steps].copy()
+        out = flight[n_steps].copy()
+        for k in FLOWN_PASSES:  # carried through unchanged: st's own
+            setattr(out, k, getattr(st, k).copy())
+        return out
 
     def _fly_step(self, s: SimState, policy) -> None:
         """One step of :meth:`flown`, in place: the simulator's step with nobody starting
