@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from uamopt.control.layer_switch import LayerSwitcher
-from uamopt.fleet import detect, initial_state
+from uamopt.fleet import SWITCHING, detect, initial_state
 from uamopt.params import d_safe_of
 from uamopt.physics.safety import effective_layers, layer_neighbours
 from uamopt.scenario import Scenario
@@ -33,8 +33,7 @@ class FormerSwitcher(LayerSwitcher):
         return super().departure_blockers(st, idx, tgt, gone)  # recomputes the blockers
 
     def arrival_blocker_sets(self, st, idx, tgt, gones):  # one pass per gone: nothing shared
-        return [super(FormerSwitcher, self).arrival_blocker_sets(st, idx, tgt, (g,))[0]
-                for g in gones]
+        return [_former_arrival_blockers(self, st, idx, tgt, g) for g in gones]
 
     def flown(self, st, n_steps):  # always from st (no flight kept from the last call)
         self._flight = []
@@ -106,6 +105,64 @@ def _repulsion_by_hand(gap, ds, w):
     """|w_repu d/dx (1/d - 1/d_safe)^2| inside d_safe, d clamped at 1 m, else 0."""
     d = np.maximum(gap, 1.0)
     return np.where(gap < ds, w * 2.0 * (1.0 / d - 1.0 / ds) / (d * d), 0.0)
+
+
+def _former_arrival_blockers(self, st, idx, tgt, gone=None):
+    """``arrival_blockers`` as it was (main e3bb33a): one pass per target layer and per
+    ``gone``, its own ``member_reach`` call; the reference of the shared pass, order of
+    the pairs included."""
+    out_r = [np.zeros(0, dtype=np.int64)]
+    out_j = [np.zeros(0, dtype=np.int64)]
+    valid = np.flatnonzero(tgt >= 0)
+    if not valid.size:
+        return out_r[0], out_j[0]
+    iv, tv = idx[valid], tgt[valid]
+    T, x_arr = self.landing(st, iv, tv)
+    ds_own = d_safe_of(self.speeds[tv], self.sc)  # i as follower
+    # predicted members: (x0, v) with position x0 + v T at time T
+    inl = st.in_layer
+    sw = st.active & (st.sw_state == SWITCHING) & (st.target >= 0)
+    ks = np.flatnonzero(sw)
+    R = (st.sw_n[ks] - st.sw_k[ks]) * self.dt
+    vl_k = self.speeds[st.target[ks]]
+    e_k = st.pos[ks, 0] + st.vel[ks, 0] * R + 0.5 * st.sw_ax[ks] * R * R
+    kT = np.rint(T / self.dt).astype(np.int64)
+    D_lo, D_hi, v_top = self.member_reach(st, int(kT.max()), gone)
+    il = np.flatnonzero(inl)
+    m_lay = np.concatenate([st.layer[il], st.target[ks]])
+    m_x0 = np.concatenate([st.pos[il, 0], e_k - vl_k * R])
+    m_src = np.concatenate([il, np.full(ks.size, -1)])  # reach table column; -1: plan
+    m_v = np.concatenate([v_top[il], vl_k])  # fastest speed: its d_safe as follower
+    for L in np.unique(tv):  # few layers
+        q = np.flatnonzero(tv == L)
+        m = m_lay == L
+        if not np.any(m):
+            continue
+        x0, src, vm = m_x0[m], m_src[m], m_v[m]
+        order = np.argsort(x0, kind="stable")
+        x0, src, vm = x0[order], src[order], vm[order]
+        ds_m = d_safe_of(vm, self.sc)  # a member as follower, at its fastest
+        d_max = float(max(ds_own[q].max(), ds_m.max()))
+        k_end = int(kT[q].max())
+        far = np.where(src >= 0, D_hi[k_end, np.maximum(src, 0)], vm * T[q].max())
+        near = np.where(src >= 0, D_lo[0, np.maximum(src, 0)], 0.0)
+        # any member that could be within d_max at T: x0 in [x* - d - D_hi, x* + d - D_lo]
+        lo = np.searchsorted(x0, x_arr[q] - d_max - far.max() - 1e-9, side="left")
+        hi = np.searchsorted(x0, x_arr[q] + d_max - near.min() + 1e-9, side="right")
+        cnt = hi - lo
+        if not np.any(cnt):
+            continue
+        r = np.repeat(np.arange(q.size), cnt)  # request of each candidate
+        j = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
+        # the member's predicted interval relative to the landing point
+        kr, sj = kT[q][r], np.maximum(src[j], 0)
+        plan_d = vm[j] * T[q][r]
+        rel_lo = x0[j] + np.where(src[j] >= 0, D_lo[kr, sj], plan_d) - x_arr[q][r]
+        rel_hi = x0[j] + np.where(src[j] >= 0, D_hi[kr, sj], plan_d) - x_arr[q][r]
+        hit = (rel_lo < ds_own[q][r]) & (rel_hi > -ds_m[j])
+        out_r.append(valid[q[r[hit]]])
+        out_j.append(src[j[hit]])
+    return np.concatenate(out_r), np.concatenate(out_j)
 
 
 def _random_state(rng, n_per_layer: int, cpf: dict | None = None):
@@ -206,3 +263,23 @@ def test_decide_equals_the_former_walk_on_a_dense_flight():
     new, old = LayerSwitcher(sc), FormerSwitcher(sc)
     for st, pairs, d_safe in states:
         _same_decision(new.decide(st, pairs, d_safe), old.decide(st, pairs, d_safe))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_arrival_blocker_sets_equal_the_former_pass(seed):
+    """The shared pass gives the former per-``gone`` passes' pairs, in their order, bit for
+    bit (random traffic in three layers, running switches, many ties in x)."""
+    rng = np.random.default_rng(200 + seed)
+    sc, st = _random_state(rng, int(rng.integers(3, 50)))
+    st.pos[:, 0] = np.round(st.pos[:, 0] / 60.0) * 60.0  # many ties in x: their order counts
+    sw = LayerSwitcher(sc)
+    q = np.flatnonzero(st.in_layer)
+    tgt = np.where(rng.random(q.size) < 0.5, st.layer[q] + 1, st.layer[q] - 1)
+    tgt[(tgt < 1) | (tgt > 2)] = -1  # ground is no target; some requests not looked at
+    gones = (None, rng.random(st.n) < 0.3, rng.random(st.n) < 0.9)
+    got = sw.arrival_blocker_sets(st, q, tgt, gones)
+    for (r, j), g in zip(got, gones, strict=True):
+        want_r, want_j = _former_arrival_blockers(sw, st, q, tgt, g)
+        np.testing.assert_array_equal(r, want_r)
+        np.testing.assert_array_equal(j, want_j)
+    assert sum(r.size for r, _ in got) > 0

@@ -282,6 +282,9 @@ class LayerSwitcher:
         m_x0 = np.concatenate([st.pos[il, 0], e_k - vl_k * R])
         m_src = np.concatenate([il, np.full(ks.size, -1)])  # reach table column; -1: plan
         outs: list[tuple[list[IntA], list[IntA]]] = [([e], [e]) for _ in gones]
+        # per reach, every member's fastest speed and its d_safe as follower at it
+        m_v = [np.concatenate([v_top[il], vl_k]) for _, _, v_top in reaches]
+        m_ds = [d_safe_of(v, self.sc) for v in m_v]
         for L in np.unique(tv):  # few layers
             q = np.flatnonzero(tv == L)
             m = m_lay == L
@@ -289,17 +292,18 @@ class LayerSwitcher:
                 continue
             order = np.argsort(m_x0[m], kind="stable")
             x0, src = m_x0[m][order], m_src[m][order]
-            for (D_lo, D_hi, v_top), (out_r, out_j) in zip(reaches, outs):
-                # fastest speed: its d_safe as follower
-                vm = np.concatenate([v_top[il], vl_k])[m][order]
-                ds_m = d_safe_of(vm, self.sc)  # a member as follower, at its fastest
-                d_max = float(max(ds_own[q].max(), ds_m.max()))
-                k_end = int(kT[q].max())
-                far = np.where(src >= 0, D_hi[k_end, np.maximum(src, 0)], vm * T[q].max())
-                near = np.where(src >= 0, D_lo[0, np.maximum(src, 0)], 0.0)
+            own, src0 = src >= 0, np.maximum(src, 0)
+            T_q, kT_q, x_q, ds_q = T[q], kT[q], x_arr[q], ds_own[q]
+            k_end, T_end, ds_q_max = int(kT_q.max()), T_q.max(), ds_q.max()
+            for (D_lo, D_hi, _), v_all, ds_all, (out_r, out_j) in zip(reaches, m_v, m_ds, outs):
+                vm = v_all[m][order]  # the member's fastest speed
+                ds_m = ds_all[m][order]  # its d_safe as follower, at that speed
+                d_max = float(max(ds_q_max, ds_m.max()))
+                far = np.where(own, D_hi[k_end, src0], vm * T_end)
+                near = np.where(own, D_lo[0, src0], 0.0)
                 # any member that could be within d_max at T: x0 in [x* - d - D_hi, x* + d - D_lo]
-                lo = np.searchsorted(x0, x_arr[q] - d_max - far.max() - 1e-9, side="left")
-                hi = np.searchsorted(x0, x_arr[q] + d_max - near.min() + 1e-9, side="right")
+                lo = np.searchsorted(x0, x_q - d_max - far.max() - 1e-9, side="left")
+                hi = np.searchsorted(x0, x_q + d_max - near.min() + 1e-9, side="right")
                 cnt = hi - lo
                 if not np.any(cnt):
                     continue
@@ -307,11 +311,11 @@ class LayerSwitcher:
                 j = (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
                      + np.repeat(lo, cnt))
                 # the member's predicted interval relative to the landing point
-                kr, sj = kT[q][r], np.maximum(src[j], 0)
-                plan_d = vm[j] * T[q][r]
-                rel_lo = x0[j] + np.where(src[j] >= 0, D_lo[kr, sj], plan_d) - x_arr[q][r]
-                rel_hi = x0[j] + np.where(src[j] >= 0, D_hi[kr, sj], plan_d) - x_arr[q][r]
-                hit = (rel_lo < ds_own[q][r]) & (rel_hi > -ds_m[j])
+                kr, sj, oj, x_r = kT_q[r], src0[j], own[j], x_q[r]
+                plan_d = vm[j] * T_q[r]
+                rel_lo = x0[j] + np.where(oj, D_lo[kr, sj], plan_d) - x_r
+                rel_hi = x0[j] + np.where(oj, D_hi[kr, sj], plan_d) - x_r
+                hit = (rel_lo < ds_q[r]) & (rel_hi > -ds_m[j])
                 out_r.append(valid[q[r[hit]]])
                 out_j.append(src[j[hit]])
         return [(np.concatenate(r_), np.concatenate(j_)) for r_, j_ in outs]
