@@ -118,8 +118,8 @@ def conflict_samples(log: Any) -> np.ndarray:
     :func:`uamopt.sim.metrics.event_episodes`)."""
     from uamopt.sim.metrics import event_episodes
 
-    m = np.zeros(np.asarray(log.active).shape, dtype=bool)
-    n = m.shape[1]
+    n_samples, n = np.asarray(log.active).shape
+    m = np.zeros((n_samples, n), dtype=bool)
     for code, k0, count in event_episodes(log.events, n, log.dt_s):
         m[max(k0, 0):k0 + count, [code // n, code % n]] = True
     return m
