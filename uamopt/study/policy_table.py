@@ -16,15 +16,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
+
+from uamopt.scenario import LayerSwitching
 
 __all__ = ["POLICIES", "STUDY_TIME_LIMIT_S", "policy_fields", "policy_of", "run_measures",
            "pool_runs", "policy_table"]
 
-#: "none" is switching disabled; the other four are ``layer_switching.policy`` values.
-POLICIES = ("none", "paper-text", "paper-listing", "gap-checked", "assignment")
+#: "none" is switching disabled; the others are the ``layer_switching.policy`` values
+#: (the schema's, in its order).
+POLICIES: tuple[str, ...] = ("none", *get_args(LayerSwitching.model_fields["policy"].annotation))
 
 #: HiGHS time limit per assignment decision in a study [s] (the schema's largest). With
 #: the interactive default (50 ms) a loaded machine makes decisions time out and fall back
