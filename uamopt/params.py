@@ -5,7 +5,8 @@ control, the simulator, reports) gets its parameters from here, so a field of th
 scenario reaches the physics through exactly one function:
 
 * :func:`channel_params_from`, :func:`interferer_from`: the RIS channel;
-* :func:`safety_params`, :func:`d_safe_of`: the safe-separation model;
+* :func:`safety_params`, :func:`d_safe_of`, :func:`d_safe_coefficients_of`: the
+  safe-separation model;
 * :func:`field_weights` (in the order of :data:`FIELD_NAMES`): the CPF field weights.
 """
 
@@ -68,10 +69,15 @@ def interferer_from(scenario: Any) -> ch.Interferer | None:
 
 def d_safe_of(speed_mps: NDArray[np.float64], scenario: Any) -> NDArray[np.float64]:
     """Horizontal safe separation [m] for follower speeds ``speed_mps`` (paper eq. d^H_safe)."""
+    return safe_distance_at(np.abs(speed_mps), *d_safe_coefficients_of(scenario))
+
+
+def d_safe_coefficients_of(scenario: Any) -> tuple[float, float]:
+    """``(quad, lin)`` of :func:`d_safe_of`: ``d^H_safe(v) = quad v^2 + lin v`` [m] (for a
+    caller that solves for the speed, e.g. the planner's separation bound)."""
     s = scenario.safety
-    coef = _d_safe_coefficients(s.leader_decel_mps2, s.follower_decel_mps2, s.detect_delay_s,
+    return _d_safe_coefficients(s.leader_decel_mps2, s.follower_decel_mps2, s.detect_delay_s,
                                 s.react_delay_s)
-    return safe_distance_at(np.abs(speed_mps), *coef)
 
 
 #: checked once per set of constants: d_safe_of runs dozens of times per simulated step

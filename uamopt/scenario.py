@@ -269,6 +269,10 @@ class Planning(_Section):
     # QP policy: weight of the reference-tracking goal term (cpf.w_goal is the paper's
     # fixed-point field; a reference is a plan to fly, weighted above the gap chase).
     qp_w_track: NonNegFloat = 10.0
+    # P4's goals keep each aircraft out of its same-layer neighbours' d_safe at the due
+    # time (the box cut to the separation-admissible interval); false: the paper's P4,
+    # which ignores separation (docs/planning.md, "Goals respect separation").
+    goal_separation: Flag = True
 
 
 class Time(_Section):
@@ -571,11 +575,13 @@ class Scenario(_Section):
 
 
 def paper_literal_loop(sc: Scenario) -> Scenario:
-    """The paper's loop, literally: P4 over one slot on the C1 ball, the goal a fixed
-    point, no comfort terms (``uamopt reproduce --loop paper``, docs/planning.md)."""
+    """The paper's loop, literally: P4 over one slot on the C1 ball without separation
+    bounds, the goal a fixed point, no comfort terms (``uamopt reproduce --loop paper``,
+    docs/planning.md)."""
     return sc.model_copy(update={
         "planning": sc.planning.model_copy(update={"reach": "paper", "horizon_s": None,
-                                                   "accel_mps2": None, "goal": "fixed"}),
+                                                   "accel_mps2": None, "goal": "fixed",
+                                                   "goal_separation": False}),
         "cpf": sc.cpf.model_copy(update={"qp_w_daccel": 0.0, "jerk_max_mps3": None}),
     })
 

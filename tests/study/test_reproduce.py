@@ -32,6 +32,10 @@ def _sc(**over) -> Scenario:
 # Dense traffic and certain switching: conflicts (and so switches) occur even in 6 s.
 DENSE = {"aircraft.generator.spacing_m": 118.0, "aircraft.generator.jitter_m": 2.0,
          "layer_switching.p_ls": 1.0}
+# Dense and packed fleets conflict (and switch) in these short flights only with P4's
+# goals free to close the gaps: with the separation bounds (docs/planning.md, "Goals
+# respect separation") the planner keeps them apart and every such claim measures 0.
+FREE_GOALS = {"planning.goal_separation": False}
 
 
 def _by_claim(claims: list[dict]) -> dict[str, object]:
@@ -274,10 +278,11 @@ def _fig10_12(sc: Scenario) -> list[dict]:
 
 def test_fig10_11_12_claims_are_computed() -> None:
     base = _fig10_12(_sc())
+    free = FREE_GOALS
     pert = {
-        "dense": _fig10_12(_sc(**DENSE)),
+        "dense": _fig10_12(_sc(**DENSE, **free)),
         # a little less dense: the first switch starts later (inside [3, 7] s)
-        "late": _fig10_12(_sc(**{**DENSE, "aircraft.generator.spacing_m": 121.0})),
+        "late": _fig10_12(_sc(**{**DENSE, "aircraft.generator.spacing_m": 121.0, **free})),
         "speeds": _fig10_12(_sc(**{"layers.speeds_mps": [30.0, 40.0, 55.0]})),
         # the goal force: the reference-tracking gain (cpf.w_goal is the paper's
         # fixed-point field, used by the paper-literal loop)
@@ -294,10 +299,11 @@ def _fig13(sc: Scenario, tmp: Path, seed: int = 0) -> list[dict]:
 
 
 def test_fig13_claims_are_computed(tmp_path: Path) -> None:
-    base = _fig13(_sc(**DENSE), tmp_path / "a")
+    dense = {**DENSE, **FREE_GOALS}
+    base = _fig13(_sc(**dense), tmp_path / "a")
     # 124 m: switching changes the 5-per-layer t_dur(IPR=1) (at 121 m it did not)
-    pert = {"spacing": _fig13(_sc(**{**DENSE, "aircraft.generator.spacing_m": 124.0}), tmp_path / "b"),
-            "seed": _fig13(_sc(**DENSE), tmp_path / "c", seed=1)}
+    pert = {"spacing": _fig13(_sc(**{**dense, "aircraft.generator.spacing_m": 124.0}), tmp_path / "b"),
+            "seed": _fig13(_sc(**dense), tmp_path / "c", seed=1)}
     _assert_all_change(base, pert, {"with 5": "spacing", "Abstract": "spacing", "": "seed"})
 
 

@@ -19,7 +19,11 @@
   horizon ``planning.horizon_s`` (default one slot ``chi dt`` if unset) from the pair's
   current positions *and velocities* is solved with the chosen backend; the solution
   ``(x_r, x_a)`` gives the goals ``(x_r, h_low)`` and ``(x_a, h_high)``, due at
-  ``t + horizon``. With ``planning.goal = "reference"`` a goal is a reference in time
+  ``t + horizon``. Each goal keeps the aircraft's same-layer neighbours' d_safe at the
+  due time (``planning.goal_separation``, default on): P4's box is cut to the
+  separation-admissible interval (:mod:`uamopt.control.goal_separation`; pairs are
+  planned in the assignment's order and each sees the goals planned before it).
+  With ``planning.goal = "reference"`` a goal is a reference in time
   (:class:`uamopt.physics.kinematics.Reference` from the current state); P4's tie-break
   point is where the pair's previous references put it at the new due time (the
   continuity rule, docs/planning.md). A backend without that tie-break of its own
@@ -38,7 +42,8 @@
   goal (``goals``: aircraft, x [m], due time [s]) and counts the goals outside the
   reachable set of the whole acceleration set (``out_of_reach``). A reference goal
   stands until it falls due: a pair (same carrier, same served aircraft) whose goals
-  are not yet due is not re-planned (status ``kept``); so with a horizon of several
+  are not yet due is not re-planned (status ``kept``; unless an aircraft's same-layer
+  neighbours changed since, :mod:`uamopt.control.goal_separation`); so with a horizon of several
   slots P4 is solved once per horizon per pair, and no goal moves between slots.
 * **Seeds.** A randomised backend (``pso``) gets a seed derived from the run's seed,
   the slot index and the served aircraft (``numpy.random.SeedSequence``).
@@ -61,6 +66,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uamopt import backends
+from uamopt.control.goal_separation import GoalSeparation
 from uamopt.errors import InputError
 from uamopt.fleet import SimState
 from uamopt.params import channel_params_from, interferer_from
@@ -220,6 +226,9 @@ class Planner:
         hz = scenario.planning.horizon_s
         self.horizon_s = float(slot if hz is None else hz)
         self.reference_goals = scenario.planning.goal == "reference"
+        #: the separation-admissible goals (None: ``planning.goal_separation`` off)
+        self.separation = (GoalSeparation(scenario, self.horizon_s, self.reference_goals)
+                           if scenario.planning.goal_separation else None)
         self.seed = int(seed)
         self.n_candidates = int(n_candidates)
         self.backend_name = backend
@@ -324,6 +333,9 @@ class Planner:
         plan_goals = self.backend is not None  # without a backend: the assignment only
         cont_x = (st.reference().at(t_s + self.horizon_s)[0]
                   if self.reference_goals and plan_goals else None)
+        sep = self.separation if plan_goals else None
+        if sep is not None:
+            sep.start(st, t_s, np.concatenate([carriers, served]))
         st.goal[:] = np.nan
         for a in (st.goal_due, st.ref_t0, st.ref_x0, st.ref_v0):
             a[:] = np.nan
@@ -342,7 +354,9 @@ class Planner:
         for i, k in zip(carriers, served, strict=False) if plan_goals else ():
             fixed = i == STATIONARY
             if (self.reference_goals and self._pair_of.get(int(k)) == int(i)
-                    and keep[1][k] > t_s + eps and (fixed or keep[1][i] > t_s + eps)):
+                    and keep[1][k] > t_s + eps and (fixed or keep[1][i] > t_s + eps)
+                    and not (sep is not None and any(sep.neighbours_changed(int(a))
+                                                     for a in ((k,) if fixed else (i, k))))):
                 # the same pair with goals not yet due: they stand (a goal is a position
                 # with a due time, re-planned when it falls due or the pair changes)
                 restore([k] if fixed else [i, k])
@@ -357,12 +371,17 @@ class Planner:
             if cont_x is not None:
                 cont = (np.nan if fixed else cont_x[i], cont_x[k])
             who = [k] if fixed else [i, k]
+            bounds = None
+            if sep is not None:  # strict, then at the due time: [[lo_r, lo_a], [hi_r, hi_a]]
+                free = ((-np.inf, np.inf),) * 2
+                bounds = np.transpose([free if fixed else sep.intervals(i), sep.intervals(k)],
+                                      (1, 2, 0))
             t0 = time.perf_counter()
             try:
                 model = P4Model(self.sc, ris_xy, st.pos[k], self.horizon_s, x_max_m=x_max,
                                 ris_layer=self.low, ac_layer=self.high,
                                 ris_vel=None if fixed else st.vel[i], ac_vel=st.vel[k],
-                                continuation=cont)
+                                continuation=cont, separation=bounds)
                 if x_max is not None and np.any(model.moving & (model.lower > x_max)):
                     # it leaves the airspace before the goal is due (module docstring)
                     restore(who)
@@ -396,6 +415,8 @@ class Planner:
                     st.ref_t0[a] = t_s
                     st.ref_x0[a], st.ref_v0[a] = st.pos[a, 0], st.vel[a, 0]
                     goals.append([int(a), float(xa), float(t_due)])
+                    if sep is not None:
+                        sep.planned(int(a), float(xa))
                 self._pair_of[int(k)] = int(i)
             else:
                 failures += 1

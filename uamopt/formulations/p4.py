@@ -1,5 +1,9 @@
 r"""P4: communication-oriented positions of a (RIS carrier, high-layer aircraft) pair.
 
+Size: over 500 lines on purpose: the model, its batched hot path (every backend's
+evaluations) and its feasible box (reach, separation cut) are one P4 that the backends
+read together; split, the box and the objective's float twins would drift.
+
 The paper's large-time-scale problem (Sec. IV-B 1a) for one slot of length
 ``horizon_s = q dt`` (q = chi):
 
@@ -37,6 +41,13 @@ Constraints (the feasible set is a box in ``(x_r, x_a)``):
   current height offset from the layer, 0 in level flight), forward of ``x_now``.
 * ``full_lower`` / ``full_upper`` (either reach) keep the dynamics' reachable set of the
   whole acceleration set: what "every goal is reachable" is checked against.
+* separation (``separation``, from the planner: docs/planning.md, "Goals respect
+  separation"): the goal must keep each aircraft out of its same-layer neighbours'
+  d_safe, an interval ``[lo, hi]`` per coordinate (or several in order of preference:
+  each coordinate takes the first that meets the whole set's reach, and keeps it as
+  ``separation``). The box is cut to it (:func:`separated_box`), so P4 stays a box
+  problem that every backend solves; ``reach_lower`` / ``reach_upper`` keep the box
+  before the cut.
 * C3 (forward flight) ``x_next > x_now``: written ``x_next >= x_now + min_advance_m``
   (default 1 mm) so that the feasible set is closed and a solver can attain it. The box
   starts at ``x_now``, so the thin band ``[x_now, x_now + eps)`` is infeasible: this is
@@ -75,6 +86,11 @@ PROBLEM_KEYS: dict[str, tuple[str, Any]] = {
     "ac_goal_x_m": ("float", None),
     "min_advance_m": ("float", 1e-3),  # eps of C3
     "x_max_m": ("float", None),  # None: no airspace end
+    # the separation-admissible interval of each goal [m] (None: unbounded on that side)
+    "ris_sep_min_x_m": ("float", None),
+    "ris_sep_max_x_m": ("float", None),
+    "ac_sep_min_x_m": ("float", None),
+    "ac_sep_max_x_m": ("float", None),
     "ris_layer": ("int", 1),
     "ac_layer": ("int", 2),
 }
@@ -106,6 +122,7 @@ class P4Model:
         ris_vel: Any = None,
         ac_vel: Any = None,
         continuation: Any = None,
+        separation: Any = None,
         name: str = "p4",
     ) -> None:
         self.name = name
@@ -180,6 +197,20 @@ class P4Model:
         else:
             lo, hi = lo4[2:], hi4[2:]
             self.lower, self.upper = np.where(fixed, self.x_now, lo), np.where(fixed, self.x_now, hi)
+        self.reach_lower, self.reach_upper = self.lower.copy(), self.upper.copy()
+        # [[lo_r, lo_a], [hi_r, hi_a]]: the separation-admissible goals (+-inf: unbounded);
+        # given several, in order of preference, each coordinate takes the first that
+        # meets the whole set's reach (else the last)
+        self.separation = np.array([[-np.inf] * 2, [np.inf] * 2])
+        if separation is not None:
+            cand = np.asarray(separation, dtype=float).reshape(-1, 2, 2)
+            meets = (np.maximum(self.full_lower, cand[:, 0])
+                     <= np.minimum(self.full_upper, cand[:, 1]))
+            pick = np.where(meets.any(axis=0), np.argmax(meets, axis=0), len(cand) - 1)
+            chosen = cand[pick, :, np.arange(2)].T
+            self.separation = np.where(self.moving, chosen, self.separation)
+            self.lower, self.upper = separated_box(self.lower, self.upper, self.full_lower,
+                                                   self.full_upper, *self.separation)
         # without a previous goal the tie-break point flies at the layer speed (clipped
         # into the box by x0 below)
         self.nominal = np.where(self.moving, self.x_now + v_nom * T, self.x_now)
@@ -453,6 +484,31 @@ class P4Model:
         return self._lo_all.copy(), self._hi_all.copy()
 
 
+def separated_box(lower: Any, upper: Any, full_lower: Any, full_upper: Any, sep_lo: Any,
+                  sep_hi: Any) -> tuple[np.ndarray, np.ndarray]:
+    """P4's box ``[lower, upper]`` cut to the separation-admissible interval ``[sep_lo,
+    sep_hi]`` (per coordinate, docs/planning.md "Goals respect separation").
+
+    Where the interval meets the box: their intersection. Else, where it meets the
+    whole acceleration set's reach ``[full_lower, full_upper]``: the interval's point
+    nearest the box (the least acceleration beyond the planning budget that keeps
+    separation), a box of one point. Else (inside d_safe, and no reachable goal gets out
+    by the due time): the reachable point closest to admissible, i.e. minimising the
+    worse violation ``max(x - sep_hi, sep_lo - x)`` over the whole set's reach, which
+    is the midpoint of the two bounds (they cross: both neighbours too close) clipped to
+    the reach, or the reach's end nearest the interval."""
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    sep_lo, sep_hi = np.asarray(sep_lo, dtype=float), np.asarray(sep_hi, dtype=float)
+    lo, hi = np.maximum(lower, sep_lo), np.minimum(upper, sep_hi)
+    f_lo, f_hi = np.maximum(full_lower, sep_lo), np.minimum(full_upper, sep_hi)
+    nearest = np.where(f_hi < lower, f_hi, f_lo)
+    with np.errstate(invalid="ignore"):  # inf - inf: both unbounded, never used
+        mid = np.clip(0.5 * (sep_lo + sep_hi), full_lower, full_upper)
+    point = np.where(f_lo <= f_hi, nearest, mid)
+    ok = lo <= hi
+    return np.where(ok, lo, point), np.where(ok, hi, point)
+
+
 def _rows(X: Any) -> np.ndarray:
     """X as a float array of rows (m, 2); no copy when it already is one."""
     if type(X) is np.ndarray and X.ndim == 2 and X.shape[1] == 2 and X.dtype == np.float64:
@@ -478,4 +534,8 @@ def build(scenario: Any) -> P4Model:
                    ris_vel=p["ris_vx_mps"], ac_vel=p["ac_vx_mps"],
                    continuation=(np.nan if p["ris_goal_x_m"] is None else p["ris_goal_x_m"],
                                  np.nan if p["ac_goal_x_m"] is None else p["ac_goal_x_m"]),
+                   separation=[[-np.inf if p[f"{w}_sep_min_x_m"] is None else p[f"{w}_sep_min_x_m"]
+                                for w in ("ris", "ac")],
+                               [np.inf if p[f"{w}_sep_max_x_m"] is None else p[f"{w}_sep_max_x_m"]
+                                for w in ("ris", "ac")]],
                    name=scenario.name)

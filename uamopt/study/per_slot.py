@@ -132,6 +132,11 @@ class P4Instance:
     ac_vx_mps: float | None = None
     ris_goal_x_m: float | None = None  # the continuity tie-break point (None: none)
     ac_goal_x_m: float | None = None
+    # the separation-admissible interval of each goal [m] (None: unbounded on that side)
+    ris_sep_min_x_m: float | None = None
+    ris_sep_max_x_m: float | None = None
+    ac_sep_min_x_m: float | None = None
+    ac_sep_max_x_m: float | None = None
 
     def model(self, scenario: Any) -> Any:
         """A fresh :class:`P4Model` of this instance (the planner's constructor call)."""
@@ -141,11 +146,20 @@ class P4Instance:
         if self.ris_goal_x_m is not None or self.ac_goal_x_m is not None:
             cont = tuple(math.nan if v is None else v
                          for v in (self.ris_goal_x_m, self.ac_goal_x_m))
+        f, sep = self._sep_fields(), None
+        if any(v is not None for v in f):  # [[lo_r, lo_a], [hi_r, hi_a]]
+            sep = [[-math.inf if v is None else v for v in f[0::2]],
+                   [math.inf if v is None else v for v in f[1::2]]]
         return P4Model(scenario, self.ris_xy, self.ac_xy, self.horizon_s,
                        min_advance_m=self.min_advance_m, x_max_m=self.x_max_m,
                        ris_layer=self.ris_layer, ac_layer=self.ac_layer,
                        ris_vel=self.ris_vx_mps, ac_vel=self.ac_vx_mps, continuation=cont,
+                       separation=sep,
                        name=f"slot{self.slot}-pair{self.carrier}-{self.served}")
+
+    def _sep_fields(self) -> tuple[float | None, ...]:
+        return (self.ris_sep_min_x_m, self.ris_sep_max_x_m, self.ac_sep_min_x_m,
+                self.ac_sep_max_x_m)  # (min, max) of the carrier, then of the aircraft
 
     def on_layers(self, scenario: Any) -> bool:
         """Heights exactly at the layers: then a problem file (which places both at
@@ -163,12 +177,13 @@ class P4Instance:
             p["ris_x_m"] = float(self.ris_xy[0])
         if self.x_max_m is not None:
             p["x_max_m"] = float(self.x_max_m)
-        for key in ("ris_vx_mps", "ac_vx_mps", "ris_goal_x_m", "ac_goal_x_m"):
+        for key in ("ris_vx_mps", "ac_vx_mps", "ris_goal_x_m", "ac_goal_x_m", "ris_sep_min_x_m",
+                    "ris_sep_max_x_m", "ac_sep_min_x_m", "ac_sep_max_x_m"):
             if getattr(self, key) is not None:
                 p[key] = float(getattr(self, key))
         if scenario.ris.mounting == "stationary":
-            p.pop("ris_vx_mps", None)
-            p.pop("ris_goal_x_m", None)
+            for key in ("ris_vx_mps", "ris_goal_x_m", "ris_sep_min_x_m", "ris_sep_max_x_m"):
+                p.pop(key, None)
         return p
 
 
@@ -319,6 +334,7 @@ class _Recorder:
             ris = (point_xy(self.sc.ris.stationary_position_m) if i == STATIONARY
                    else (float(st.pos[i, 0]), float(st.pos[i, 1])))
             cont = [float(c) if np.isfinite(c) else None for c in m.continuation]
+            sep = [float(v) if np.isfinite(v) else None for v in m.separation.ravel()]
             inst = P4Instance(slot=st.step // self.chi, step=int(st.step), t_s=time_stamp(t_s),
                               carrier=i, served=k, ris_xy=ris,
                               ac_xy=(float(st.pos[k, 0]), float(st.pos[k, 1])),
@@ -327,7 +343,8 @@ class _Recorder:
                               ris_vx_mps=None if i == STATIONARY else float(st.vel[i, 0]),
                               ac_vx_mps=float(st.vel[k, 0]),
                               ris_goal_x_m=None if i == STATIONARY else cont[0],
-                              ac_goal_x_m=cont[1])
+                              ac_goal_x_m=cont[1], ris_sep_min_x_m=sep[0], ac_sep_min_x_m=sep[1],
+                              ris_sep_max_x_m=sep[2], ac_sep_max_x_m=sep[3])
             self.instances.append(inst)
             self._solve_p4(inst, {(float(m.x_now[0]), float(m.x_now[1])): m})
 
@@ -340,6 +357,7 @@ class _Recorder:
             ref = planner_models.get((float(model.x_now[0]), float(model.x_now[1])))
             if ref is not None and not (np.array_equal(ref.lower, model.lower)
                                         and np.array_equal(ref.upper, model.upper)
+                                        and np.array_equal(ref.separation, model.separation)
                                         and ref.x_max_m == model.x_max_m
                                         and ref.horizon_s == model.horizon_s
                                         and np.array_equal(ref.nominal, model.nominal)):
