@@ -15,6 +15,7 @@ import copy
 import numpy as np
 import pytest
 
+import uamopt.control.layer_switch as layer_switch
 from uamopt.control.layer_switch import LayerSwitcher
 from uamopt.fleet import SWITCHING, detect, initial_state
 from uamopt.params import d_safe_of
@@ -265,10 +266,15 @@ def test_decide_equals_the_former_walk_on_a_dense_flight():
         _same_decision(new.decide(st, pairs, d_safe), old.decide(st, pairs, d_safe))
 
 
+@pytest.mark.parametrize("band", [None, 0.0, 1e3])
 @pytest.mark.parametrize("seed", range(5))
-def test_arrival_blocker_sets_equal_the_former_pass(seed):
+def test_arrival_blocker_sets_equal_the_former_pass(monkeypatch, seed, band):
     """The shared pass gives the former per-``gone`` passes' pairs, in their order, bit for
-    bit (random traffic in three layers, running switches, many ties in x)."""
+    bit (random traffic in three layers, running switches, many ties in x). It reads the
+    reach in closed form and leaves comparisons within ``EXACT_BAND_M`` to the step tables:
+    with the band at 0 the closed form decides every one, at 1 km the tables do."""
+    if band is not None:
+        monkeypatch.setattr(layer_switch, "EXACT_BAND_M", band)
     rng = np.random.default_rng(200 + seed)
     sc, st = _random_state(rng, int(rng.integers(3, 50)))
     st.pos[:, 0] = np.round(st.pos[:, 0] / 60.0) * 60.0  # many ties in x: their order counts

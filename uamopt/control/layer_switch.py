@@ -79,6 +79,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from uamopt.control.reach import EXACT_BAND_M, MemberReach
 from uamopt.fleet import IDLE, PENDING, SWITCHING, SimState
 from uamopt.params import d_safe_of
 from uamopt.physics.kinematics import (
@@ -260,7 +261,16 @@ class LayerSwitcher:
         """:meth:`arrival_blockers` of ``(st, idx, tgt)`` for each ``gone`` of ``gones``, in
         one pass: the landing points, the predicted members and their order along each
         layer do not depend on ``gone`` and are computed once (an ``assignment`` decision
-        needs both ``None`` and its candidates)."""
+        needs both ``None`` and its candidates).
+
+        The members' reach (:meth:`member_reach`) is read at the requests' landing steps
+        only (~10 distinct steps of ~95), in closed form
+        (:meth:`~uamopt.control.reach.MemberReach.grid`). A comparison that clears its
+        threshold by less than :data:`~uamopt.control.reach.EXACT_BAND_M` (or where the
+        closed form does not apply) is decided by the step tables of the members
+        concerned (:meth:`~uamopt.control.reach.MemberReach.exact_at`), and so is the
+        window's edge, so the pairs and their order are those of the step tables bit for
+        bit (tests/control/test_switch_reference.py keeps that pass as the reference)."""
         e = np.zeros(0, dtype=np.int64)
         valid = np.flatnonzero(tgt >= 0)
         if not valid.size:
@@ -276,15 +286,22 @@ class LayerSwitcher:
         vl_k = self.speeds[st.target[ks]]
         e_k = st.pos[ks, 0] + st.vel[ks, 0] * R + 0.5 * st.sw_ax[ks] * R * R
         kT = np.rint(T / self.dt).astype(np.int64)
-        reaches = [self.member_reach(st, int(kT.max()), g) for g in gones]
+        steps = np.unique(kT)  # the reach is read at these steps only
+        row_of = np.searchsorted(steps, kT)
+        # every gone's reach side by side: column g n + i is aircraft i under gones[g]
+        n, G = st.n, len(gones)
+        reach = MemberReach.stack([self.reach_model(st, g) for g in gones])
+        G_lo, G_hi = reach.grid(steps)
         il = np.flatnonzero(inl)
         m_lay = np.concatenate([st.layer[il], st.target[ks]])
         m_x0 = np.concatenate([st.pos[il, 0], e_k - vl_k * R])
-        m_src = np.concatenate([il, np.full(ks.size, -1)])  # reach table column; -1: plan
+        m_src = np.concatenate([il, np.full(ks.size, -1)])  # reach column; -1: plan
         outs: list[tuple[list[IntA], list[IntA]]] = [([e], [e]) for _ in gones]
-        # per reach, every member's fastest speed and its d_safe as follower at it
-        m_v = [np.concatenate([v_top[il], vl_k]) for _, _, v_top in reaches]
-        m_ds = [d_safe_of(v, self.sc) for v in m_v]
+        # per reach, every member's fastest speed and its d_safe as follower at it: [G, M]
+        m_v = np.stack([np.concatenate([reach.v_hi[g * n + il], vl_k]) for g in range(G)])
+        m_ds = d_safe_of(m_v, self.sc)
+        band = EXACT_BAND_M
+        g_all = np.arange(G)[:, None]
         for L in np.unique(tv):  # few layers
             q = np.flatnonzero(tv == L)
             m = m_lay == L
@@ -293,31 +310,55 @@ class LayerSwitcher:
             order = np.argsort(m_x0[m], kind="stable")
             x0, src = m_x0[m][order], m_src[m][order]
             own, src0 = src >= 0, np.maximum(src, 0)
-            T_q, kT_q, x_q, ds_q = T[q], kT[q], x_arr[q], ds_own[q]
+            T_q, kT_q, x_q, ds_q, row_q = T[q], kT[q], x_arr[q], ds_own[q], row_of[q]
             k_end, T_end, ds_q_max = int(kT_q.max()), T_q.max(), ds_q.max()
-            for (D_lo, D_hi, _), v_all, ds_all, (out_r, out_j) in zip(reaches, m_v, m_ds, outs):
-                vm = v_all[m][order]  # the member's fastest speed
-                ds_m = ds_all[m][order]  # its d_safe as follower, at that speed
-                d_max = float(max(ds_q_max, ds_m.max()))
-                far = np.where(own, D_hi[k_end, src0], vm * T_end)
-                near = np.where(own, D_lo[0, src0], 0.0)
-                # any member that could be within d_max at T: x0 in [x* - d - D_hi, x* + d - D_lo]
-                lo = np.searchsorted(x0, x_q - d_max - far.max() - 1e-9, side="left")
-                hi = np.searchsorted(x0, x_q + d_max - near.min() + 1e-9, side="right")
-                cnt = hi - lo
-                if not np.any(cnt):
-                    continue
-                r = np.repeat(np.arange(q.size), cnt)  # request of each candidate
-                j = (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-                     + np.repeat(lo, cnt))
-                # the member's predicted interval relative to the landing point
-                kr, sj, oj, x_r = kT_q[r], src0[j], own[j], x_q[r]
-                plan_d = vm[j] * T_q[r]
-                rel_lo = x0[j] + np.where(oj, D_lo[kr, sj], plan_d) - x_r
-                rel_hi = x0[j] + np.where(oj, D_hi[kr, sj], plan_d) - x_r
-                hit = (rel_lo < ds_q[r]) & (rel_hi > -ds_m[j])
-                out_r.append(valid[q[r[hit]]])
-                out_j.append(src[j[hit]])
+            r_end = int(row_q.max())  # steps are sorted: k_end's row
+            vm = m_v[:, m][:, order]  # [G, M_L] the member's fastest speed
+            ds_m = m_ds[:, m][:, order]  # its d_safe as follower, at that speed
+            col = g_all * n + src0[None, :]  # [G, M_L] reach column
+            d_max = np.maximum(ds_q_max, ds_m.max(axis=1))  # [G]
+            far = np.where(own, G_hi[r_end, col], vm * T_end)
+            out_cf = np.flatnonzero(own & np.isnan(far))  # outside the closed form
+            if out_cf.size:
+                far.flat[out_cf] = reach.exact_at(np.full(out_cf.size, k_end), col.flat[out_cf])[1]
+            far_max = far.max(axis=1)
+            # any member that could be within d_max at T: x0 in [x* - d - D_hi, x* + d]
+            # (D_lo = 0 now), the lower end widened by the band (the edge: below)
+            lo = [np.searchsorted(x0, x_q - d_max[g] - (far_max[g] + band) - 1e-9, side="left")
+                  for g in range(G)]
+            hi = np.searchsorted(x0, x_q[None, :] + d_max[:, None] + 1e-9, side="right")
+            cnt = (hi - np.stack(lo)).ravel()  # [G * Q]: gone-major, then request
+            if not np.any(cnt):
+                continue
+            gq = np.repeat(np.arange(cnt.size), cnt)
+            gi, r = gq // q.size, gq % q.size  # gone and request of each candidate pair
+            j = (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+                 + np.repeat(np.stack(lo).ravel(), cnt))
+            # the member's predicted interval relative to the landing point
+            gr, cj, oj, x_r = row_q[r], col[gi, j], own[j], x_q[r]
+            plan_d = vm[gi, j] * T_q[r]
+            rel_lo = x0[j] + np.where(oj, G_lo[gr, cj], plan_d) - x_r
+            rel_hi = x0[j] + np.where(oj, G_hi[gr, cj], plan_d) - x_r
+            lim_lo, lim_hi = ds_q[r], -ds_m[gi, j]
+            with np.errstate(invalid="ignore"):  # NaN: outside the closed form
+                clear = (np.abs(rel_lo - lim_lo) > band) & (np.abs(rel_hi - lim_hi) > band)
+            near = np.flatnonzero(oj & ~clear)
+            if near.size:  # the step tables decide
+                d_lo, d_hi = reach.exact_at(kT_q[r[near]], cj[near])
+                rel_lo[near] = x0[j[near]] + d_lo - x_r[near]
+                rel_hi[near] = x0[j[near]] + d_hi - x_r[near]
+            hit = (rel_lo < lim_lo) & (rel_hi > lim_hi)
+            # a hit the widened window took in: is it in the tables' window?
+            edge = hit & (x0[j] < x_r - d_max[gi] - (far_max[gi] - band) - 1e-9)
+            for g in np.unique(gi[edge]):
+                f_g = far[g].copy()
+                f_g[own] = reach.exact_at(np.full(np.count_nonzero(own), k_end), col[g, own])[1]
+                mine = gi == g
+                hit[mine] &= x0[j[mine]] >= x_r[mine] - d_max[g] - f_g.max() - 1e-9
+            for g, (out_r, out_j) in enumerate(outs):
+                h = hit & (gi == g)
+                out_r.append(valid[q[r[h]]])
+                out_j.append(src[j[h]])
         return [(np.concatenate(r_), np.concatenate(j_)) for r_, j_ in outs]
 
     def departure_blockers(self, st: SimState, idx: IntA, tgt: IntA, gone: BoolA,
@@ -519,8 +560,15 @@ class LayerSwitcher:
         the limits every policy obeys allow (``limit_acceleration``): ``|a_x| <= a_max``
         from the first step (the QP's polyhedron lies inside that disc, and a step that
         falls back to the gradient policy is within it) and ``0 <= v_x <= v_max``."""
+        model = self.reach_model(st, gone)
+        D_lo, D_hi = model.tables(n_steps)
+        return D_lo, D_hi, model.v_hi
+
+    def reach_model(self, st: SimState, gone: BoolA | None = None) -> MemberReach:
+        """:meth:`member_reach`'s model for ``st`` (and ``gone``) as its parameters, to be
+        evaluated where needed (:class:`~uamopt.control.reach.MemberReach`: its step tables,
+        or in closed form at a few steps)."""
         sc, dt = self.sc, self.dt
-        v = st.vel[:, 0]
         a_max = float(self.a_max)
         fronts, rears = self._possible_neighbours(st, gone)  # walked once for both uses
         if self.cpf_policy == "gradient":
@@ -529,43 +577,16 @@ class LayerSwitcher:
         else:
             v_lo, v_hi = np.zeros(st.n), np.full(st.n, float(sc.dynamics.v_max_mps))
             jerk = None
-        a0 = np.clip(st.accel_prev[:, 0], -a_max, a_max)
-        ramp = np.arange(1, n_steps + 1)[:, None] * (np.inf if jerk is None else jerk * dt)
         c_f, c_r, A_f, A_r = self._repulsion(st, (fronts, rears))
-        ramp = np.where(((c_f > 0) | (c_r > 0))[None, :], np.inf, ramp)
-        a_up = np.minimum(a0[None, :] + ramp, a_max)
-        a_dn = np.maximum(a0[None, :] - ramp, -a_max)
-        zero = np.zeros((1, st.n))
-
-        def displacement(V: FloatA) -> FloatA:  # zero-order hold
-            return np.vstack([zero, np.cumsum(0.5 * (V[1:] + V[:-1]), axis=0) * dt])
-
-        V_hi = np.minimum(v + np.vstack([zero, np.cumsum(a_up, axis=0)]) * dt, v_hi)
-        V_lo = np.maximum(v + np.vstack([zero, np.cumsum(a_dn, axis=0)]) * dt, v_lo)
-        D_hi, D_lo = displacement(V_hi), displacement(V_lo)
-        if self.cpf_policy != "gradient":
-            return D_lo, D_hi, v_hi  # the hard limits already
-        braked, pushed = c_f > 0, c_r > 0
-        if not np.any(braked | pushed):
-            return D_lo, D_hi, v_hi
-        t = np.arange(n_steps + 1)[:, None] * dt
+        # the comfort filter's ramp per step, lifted (inf) where the repulsive field acts
+        ramp = np.where((c_f > 0) | (c_r > 0), np.inf, np.inf if jerk is None else jerk * dt)
         w_stab = sc.cpf.w_stab
-        if w_stab > 0:
-            tau = 1.0 / (2.0 * w_stab)
-            lag = tau * (t - tau * (1.0 - np.exp(-t / tau)))
-        else:
-            lag = 0.5 * t * t
-        on = v * t  # flying on at its speed
-        ka = np.arange(n_steps + 1)[:, None] * a_max * dt  # the hard limits from now
-        if np.any(braked):
-            floor = np.minimum(D_lo, on - np.minimum(0.5 * c_f, A_f * lag))
-            stop = displacement(np.maximum(v - ka, 0.0))
-            D_lo = np.where(braked, np.maximum(stop, floor), D_lo)
-        if np.any(pushed):
-            top = np.maximum(D_hi, on + np.minimum(0.5 * c_r, A_r * lag))
-            full = displacement(np.minimum(v + ka, float(sc.dynamics.v_max_mps)))
-            D_hi = np.where(pushed, np.minimum(full, top), D_hi)
-        return D_lo, D_hi, v_hi
+        return MemberReach(
+            dt=dt, a_max=a_max, v_max=float(sc.dynamics.v_max_mps),
+            gradient=self.cpf_policy == "gradient",
+            tau=1.0 / (2.0 * w_stab) if w_stab > 0 else None,
+            v=st.vel[:, 0].copy(), a0=np.clip(st.accel_prev[:, 0], -a_max, a_max),
+            ramp=ramp, v_lo=v_lo, v_hi=v_hi, c_f=c_f, c_r=c_r, A_f=A_f, A_r=A_r)
 
     def decide(self, st: SimState, pairs: tuple[IntA, IntA], d_safe: FloatA):
         """The ``assignment`` MILP for the current state (:mod:`uamopt.control.assignment`);
