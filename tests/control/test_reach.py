@@ -87,3 +87,23 @@ def test_exact_at_stack_and_take_are_the_tables_bit_for_bit():
     e_lo, e_hi = both.exact_at(steps, cols)
     np.testing.assert_array_equal(e_lo, lo[steps, cols])
     np.testing.assert_array_equal(e_hi, hi[steps, cols])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reach_models_are_the_separate_models_bit_for_bit(seed):
+    """One pass over the fleet repeated per ``gone`` gives each ``gone``'s model."""
+    from dataclasses import fields
+
+    from test_switch_reference import _random_state
+
+    from uamopt.control.layer_switch import LayerSwitcher
+
+    rng = np.random.default_rng(40 + seed)
+    sc, st = _random_state(rng, int(rng.integers(2, 50)), {"w_stab": 0.0} if seed == 3 else None)
+    gones = (None, rng.random(st.n) < 0.3, rng.random(st.n) < 0.9)
+    for policy in ("gradient", "qp"):
+        sw = LayerSwitcher(sc, cpf_policy=policy)
+        got = sw.reach_models(st, gones)
+        want = MemberReach.stack([sw.reach_model(st, g) for g in gones])
+        for f in fields(MemberReach):
+            np.testing.assert_array_equal(getattr(got, f.name), getattr(want, f.name))

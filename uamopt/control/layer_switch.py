@@ -149,6 +149,37 @@ def _pair_key(a: IntA, b: IntA) -> IntA:
     return np.minimum(a, b) * 1024 + np.maximum(a, b)
 
 
+def _chains(key: IntA, x: FloatA, gone: BoolA | None) -> tuple[Chains, Chains]:
+    """:meth:`LayerSwitcher._possible_neighbours` of aircraft at ``x`` with adjacency keys
+    ``key`` (:func:`~uamopt.physics.safety.effective_layers`): neighbours share a key."""
+    n = key.size
+    if n == 0:
+        e = np.zeros(0, dtype=np.int64)
+        return (e, e, e), (e, e, e)
+    order = np.lexsort((x, key))  # as layer_neighbours: index breaks ties
+    group = np.concatenate([[0], np.cumsum(key[order[1:]] != key[order[:-1]])])
+    slot = np.arange(n) + 2 * group + 1  # position in the sequence with sentinels
+    m = n + 2 * (int(group[-1]) + 1)
+    ids = np.full(m, -1, dtype=np.int64)
+    ids[slot] = order
+    stop = np.ones(m, dtype=bool)  # sentinels and aircraft that stay end a chain
+    if gone is not None:
+        stop[slot] = ~gone[order]
+    pos = np.empty(n, dtype=np.int64)
+    pos[order] = slot
+    idx = np.arange(m)
+    # first stop after each position, last stop before it
+    nxt = np.minimum.accumulate(np.where(stop, idx, m)[::-1])[::-1]
+    prv = np.maximum.accumulate(np.where(stop, idx, -1))
+    out = []
+    for first, count in ((pos + 1, nxt[pos + 1] - pos), (prv[pos - 1], pos - prv[pos - 1])):
+        begin = np.cumsum(count) - count
+        owner = np.repeat(np.arange(n), count)
+        along = np.arange(owner.size) - np.repeat(begin, count) + np.repeat(first, count)
+        out.append((owner, ids[along], begin))
+    return out[0], out[1]
+
+
 class LayerSwitcher:
     """Alg. 3 for the whole fleet. No state of its own except configuration and the last
     flight of :meth:`flown` (a cache that cannot change a result, see there)."""
@@ -290,7 +321,7 @@ class LayerSwitcher:
         row_of = np.searchsorted(steps, kT)
         # every gone's reach side by side: column g n + i is aircraft i under gones[g]
         n, G = st.n, len(gones)
-        reach = MemberReach.stack([self.reach_model(st, g) for g in gones])
+        reach = self.reach_models(st, gones)
         G_lo, G_hi = reach.grid(steps)
         il = np.flatnonzero(inl)
         m_lay = np.concatenate([st.layer[il], st.target[ks]])
@@ -411,33 +442,7 @@ class LayerSwitcher:
         without a loop: in the order of :func:`~uamopt.physics.safety.layer_neighbours`
         (layer, x, index), with a sentinel "nobody" at both ends of each layer, the chain
         of an aircraft runs to the next position that is not in ``gone`` (or a sentinel)."""
-        n = st.n
-        if n == 0:
-            e = np.zeros(0, dtype=np.int64)
-            return (e, e, e), (e, e, e)
-        key = effective_layers(st.layer, st.in_layer)
-        order = np.lexsort((st.pos[:, 0], key))  # as layer_neighbours: index breaks ties
-        group = np.concatenate([[0], np.cumsum(key[order[1:]] != key[order[:-1]])])
-        slot = np.arange(n) + 2 * group + 1  # position in the sequence with sentinels
-        m = n + 2 * (int(group[-1]) + 1)
-        ids = np.full(m, -1, dtype=np.int64)
-        ids[slot] = order
-        stop = np.ones(m, dtype=bool)  # sentinels and aircraft that stay end a chain
-        if gone is not None:
-            stop[slot] = ~gone[order]
-        pos = np.empty(n, dtype=np.int64)
-        pos[order] = slot
-        idx = np.arange(m)
-        # first stop after each position, last stop before it
-        nxt = np.minimum.accumulate(np.where(stop, idx, m)[::-1])[::-1]
-        prv = np.maximum.accumulate(np.where(stop, idx, -1))
-        out = []
-        for first, count in ((pos + 1, nxt[pos + 1] - pos), (prv[pos - 1], pos - prv[pos - 1])):
-            begin = np.cumsum(count) - count
-            owner = np.repeat(np.arange(n), count)
-            along = np.arange(owner.size) - np.repeat(begin, count) + np.repeat(first, count)
-            out.append((owner, ids[along], begin))
-        return out[0], out[1]
+        return _chains(effective_layers(st.layer, st.in_layer), st.pos[:, 0], gone)
 
     def speed_envelope(self, st: SimState, gone: BoolA | None = None,
                        neighbours: tuple[Chains, Chains] | None = None
@@ -466,17 +471,23 @@ class LayerSwitcher:
 
         ``neighbours``: :meth:`_possible_neighbours` of ``(st, gone)`` if the caller has it.
         """
-        sc = self.sc
         v = st.vel[:, 0]
         if not v.size:
             return v.copy(), v.copy()
-        x = st.pos[:, 0]
-        (fo, f, fs), (ro, r, rs) = neighbours or self._possible_neighbours(st, gone)
+        return self._envelope(v, st.pos[:, 0], st.layer,
+                              neighbours or self._possible_neighbours(st, gone))
+
+    def _envelope(self, v: FloatA, x: FloatA, layer: IntA, neighbours: tuple[Chains, Chains]
+                  ) -> tuple[FloatA, FloatA]:
+        """:meth:`speed_envelope` of aircraft with speeds ``v``, at ``x``, in ``layer``, with
+        the possible ``neighbours`` (:data:`Chains` into these arrays)."""
+        sc = self.sc
+        (fo, f, fs), (ro, r, rs) = neighbours
         v_max = float(sc.dynamics.v_max_mps)
         if sc.cpf.w_stab <= 0:
             bal = np.full(fo.size, v_max)
         else:  # quasi-steady speed of each owner behind each possible leader (-1: none)
-            v_n = self.speeds[np.clip(st.layer[fo], 0, self.speeds.size - 1)]
+            v_n = self.speeds[np.clip(layer[fo], 0, self.speeds.size - 1)]
             gap = np.where(f >= 0, x[np.maximum(f, 0)] - x[fo], 0.0)
             e = np.maximum(gap - d_safe_of(v[fo], sc), 0.0)
             bal = np.minimum(v_n + sc.cpf.w_attr / sc.cpf.w_stab * e, v_max)
@@ -499,15 +510,21 @@ class LayerSwitcher:
         ``A_f`` brakes it, ``A_r`` pushes it), the largest over the possible neighbours.
         Where ``c_f`` or ``c_r`` is positive the field acts and the comfort filter is
         lifted (:meth:`member_reach`)."""
+        return self._repulsion_of(st.pos[:, 0], st.vel[:, 0], neighbours)
+
+    def _repulsion_of(self, x: FloatA, v: FloatA, neighbours: tuple[Chains, Chains]
+                      ) -> tuple[FloatA, FloatA, FloatA, FloatA]:
+        """:meth:`_repulsion` of aircraft at ``x`` with speeds ``v`` (the neighbours index
+        these arrays)."""
         from uamopt.control.cpf_gradient import repulsion_magnitude
 
-        x = st.pos[:, 0]
-        ds = d_safe_of(st.vel[:, 0], self.sc)
+        ds = d_safe_of(v, self.sc)
         w = float(self.sc.cpf.w_repu)
         out: list[FloatA] = []
         for (own, nb, start), ahead in zip(neighbours, (True, False), strict=True):
             if not own.size:
-                return np.zeros(st.n), np.zeros(st.n), np.zeros(st.n), np.zeros(st.n)
+                z = np.zeros(x.size)
+                return z, z.copy(), z.copy(), z.copy()
             nb0 = np.maximum(nb, 0)
             gap = np.where(nb >= 0, x[nb0] - x[own] if ahead else x[own] - x[nb0], np.inf)
             d_pair = ds[own] if ahead else ds[nb0]  # the follower's d_safe
@@ -568,16 +585,44 @@ class LayerSwitcher:
         """:meth:`member_reach`'s model for ``st`` (and ``gone``) as its parameters, to be
         evaluated where needed (:class:`~uamopt.control.reach.MemberReach`: its step tables,
         or in closed form at a few steps)."""
+        neighbours = self._possible_neighbours(st, gone)  # walked once for both uses
+        envelope = self.speed_envelope(st, gone, neighbours) if self.cpf_policy == "gradient" else None
+        return self._model(st.vel[:, 0], st.accel_prev[:, 0], envelope,
+                           self._repulsion(st, neighbours))
+
+    def reach_models(self, st: SimState, gones: Sequence[BoolA | None]) -> MemberReach:
+        """:meth:`reach_model` of ``st`` for each of ``gones``, side by side
+        (:meth:`~uamopt.control.reach.MemberReach.stack`: column ``g n + i`` is aircraft
+        ``i`` under ``gones[g]``), in one pass: the fleet repeated once per ``gone``, each
+        copy in layers of its own (adjacency keys ``G key + g``), so no neighbour is
+        across copies; every step is per aircraft or per owner (max and min exact in any
+        grouping), so the values are those of separate calls bit for bit (tested)."""
+        G, n = len(gones), st.n
+        key = effective_layers(st.layer, st.in_layer)
+        x, v = np.tile(st.pos[:, 0], G), np.tile(st.vel[:, 0], G)
+        gone = np.concatenate([np.zeros(n, dtype=bool) if g is None else g for g in gones])
+        neighbours = _chains((key[None, :] * G + np.arange(G)[:, None]).ravel(), x, gone)
+        envelope = None
+        if self.cpf_policy == "gradient":
+            envelope = (self._envelope(v, x, np.tile(st.layer, G), neighbours) if v.size
+                        else (v.copy(), v.copy()))
+        return self._model(v, np.tile(st.accel_prev[:, 0], G), envelope,
+                           self._repulsion_of(x, v, neighbours))
+
+    def _model(self, v: FloatA, a_prev: FloatA, envelope: tuple[FloatA, FloatA] | None,
+               repulsion: tuple[FloatA, FloatA, FloatA, FloatA]) -> MemberReach:
+        """The :class:`~uamopt.control.reach.MemberReach` of aircraft with speeds ``v``, last
+        accelerations ``a_prev``, the gradient CPF's speed ``envelope`` (None: another
+        policy, the hard limits) and the ``repulsion`` on them (:meth:`_repulsion`)."""
         sc, dt = self.sc, self.dt
         a_max = float(self.a_max)
-        fronts, rears = self._possible_neighbours(st, gone)  # walked once for both uses
-        if self.cpf_policy == "gradient":
-            v_lo, v_hi = self.speed_envelope(st, gone, (fronts, rears))
+        if envelope is not None:
+            v_lo, v_hi = envelope
             jerk = sc.cpf.jerk_max_mps3
         else:
-            v_lo, v_hi = np.zeros(st.n), np.full(st.n, float(sc.dynamics.v_max_mps))
+            v_lo, v_hi = np.zeros(v.size), np.full(v.size, float(sc.dynamics.v_max_mps))
             jerk = None
-        c_f, c_r, A_f, A_r = self._repulsion(st, (fronts, rears))
+        c_f, c_r, A_f, A_r = repulsion
         # the comfort filter's ramp per step, lifted (inf) where the repulsive field acts
         ramp = np.where((c_f > 0) | (c_r > 0), np.inf, np.inf if jerk is None else jerk * dt)
         w_stab = sc.cpf.w_stab
@@ -585,7 +630,7 @@ class LayerSwitcher:
             dt=dt, a_max=a_max, v_max=float(sc.dynamics.v_max_mps),
             gradient=self.cpf_policy == "gradient",
             tau=1.0 / (2.0 * w_stab) if w_stab > 0 else None,
-            v=st.vel[:, 0].copy(), a0=np.clip(st.accel_prev[:, 0], -a_max, a_max),
+            v=v.copy(), a0=np.clip(a_prev, -a_max, a_max),
             ramp=ramp, v_lo=v_lo, v_hi=v_hi, c_f=c_f, c_r=c_r, A_f=A_f, A_r=A_r)
 
     def decide(self, st: SimState, pairs: tuple[IntA, IntA], d_safe: FloatA):
