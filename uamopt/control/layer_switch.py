@@ -327,70 +327,86 @@ class LayerSwitcher:
         m_lay = np.concatenate([st.layer[il], st.target[ks]])
         m_x0 = np.concatenate([st.pos[il, 0], e_k - vl_k * R])
         m_src = np.concatenate([il, np.full(ks.size, -1)])  # reach column; -1: plan
-        outs: list[tuple[list[IntA], list[IntA]]] = [([e], [e]) for _ in gones]
         # per reach, every member's fastest speed and its d_safe as follower at it: [G, M]
         m_v = np.stack([np.concatenate([reach.v_hi[g * n + il], vl_k]) for g in range(G)])
         m_ds = d_safe_of(m_v, self.sc)
         band = EXACT_BAND_M
-        g_all = np.arange(G)[:, None]
-        for L in np.unique(tv):  # few layers
-            q = np.flatnonzero(tv == L)
-            m = m_lay == L
-            if not np.any(m):
-                continue
-            order = np.argsort(m_x0[m], kind="stable")
-            x0, src = m_x0[m][order], m_src[m][order]
-            own, src0 = src >= 0, np.maximum(src, 0)
-            T_q, kT_q, x_q, ds_q, row_q = T[q], kT[q], x_arr[q], ds_own[q], row_of[q]
-            k_end, T_end, ds_q_max = int(kT_q.max()), T_q.max(), ds_q.max()
-            r_end = int(row_q.max())  # steps are sorted: k_end's row
-            vm = m_v[:, m][:, order]  # [G, M_L] the member's fastest speed
-            ds_m = m_ds[:, m][:, order]  # its d_safe as follower, at that speed
-            col = g_all * n + src0[None, :]  # [G, M_L] reach column
-            d_max = np.maximum(ds_q_max, ds_m.max(axis=1))  # [G]
-            far = np.where(own, G_hi[r_end, col], vm * T_end)
-            out_cf = np.flatnonzero(own & np.isnan(far))  # outside the closed form
-            if out_cf.size:
-                far.flat[out_cf] = reach.exact_at(np.full(out_cf.size, k_end), col.flat[out_cf])[1]
-            far_max = far.max(axis=1)
-            # any member that could be within d_max at T: x0 in [x* - d - D_hi, x* + d]
-            # (D_lo = 0 now), the lower end widened by the band (the edge: below)
-            lo = [np.searchsorted(x0, x_q - d_max[g] - (far_max[g] + band) - 1e-9, side="left")
-                  for g in range(G)]
-            hi = np.searchsorted(x0, x_q[None, :] + d_max[:, None] + 1e-9, side="right")
-            cnt = (hi - np.stack(lo)).ravel()  # [G * Q]: gone-major, then request
-            if not np.any(cnt):
-                continue
-            gq = np.repeat(np.arange(cnt.size), cnt)
-            gi, r = gq // q.size, gq % q.size  # gone and request of each candidate pair
-            j = (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-                 + np.repeat(np.stack(lo).ravel(), cnt))
-            # the member's predicted interval relative to the landing point
-            gr, cj, oj, x_r = row_q[r], col[gi, j], own[j], x_q[r]
-            plan_d = vm[gi, j] * T_q[r]
-            rel_lo = x0[j] + np.where(oj, G_lo[gr, cj], plan_d) - x_r
-            rel_hi = x0[j] + np.where(oj, G_hi[gr, cj], plan_d) - x_r
-            lim_lo, lim_hi = ds_q[r], -ds_m[gi, j]
-            with np.errstate(invalid="ignore"):  # NaN: outside the closed form
-                clear = (np.abs(rel_lo - lim_lo) > band) & (np.abs(rel_hi - lim_hi) > band)
-            near = np.flatnonzero(oj & ~clear)
-            if near.size:  # the step tables decide
-                d_lo, d_hi = reach.exact_at(kT_q[r[near]], cj[near])
-                rel_lo[near] = x0[j[near]] + d_lo - x_r[near]
-                rel_hi[near] = x0[j[near]] + d_hi - x_r[near]
-            hit = (rel_lo < lim_lo) & (rel_hi > lim_hi)
-            # a hit the widened window took in: is it in the tables' window?
-            edge = hit & (x0[j] < x_r - d_max[gi] - (far_max[gi] - band) - 1e-9)
-            for g in np.unique(gi[edge]):
-                f_g = far[g].copy()
-                f_g[own] = reach.exact_at(np.full(np.count_nonzero(own), k_end), col[g, own])[1]
-                mine = gi == g
-                hit[mine] &= x0[j[mine]] >= x_r[mine] - d_max[g] - f_g.max() - 1e-9
-            for g, (out_r, out_j) in enumerate(outs):
-                h = hit & (gi == g)
-                out_r.append(valid[q[r[h]]])
-                out_j.append(src[j[h]])
-        return [(np.concatenate(r_), np.concatenate(j_)) for r_, j_ in outs]
+        # the target layers' members, layer by layer along x (ties in index order)
+        layers = np.unique(tv)
+        nL = layers.size
+        mem = np.flatnonzero(codes_in(m_lay, layers))
+        if not mem.size:
+            return [(e, e.copy()) for _ in gones]
+        order = mem[np.lexsort((m_x0[mem], m_lay[mem]))]
+        x0, src = m_x0[order], m_src[order]
+        own, src0 = src >= 0, np.maximum(src, 0)
+        m_L = np.searchsorted(layers, m_lay[order])  # the member's layer, 0 .. nL - 1
+        start = np.searchsorted(m_L, np.arange(nL + 1))  # layer L: members start[L] ..
+        vm, ds_m = m_v[:, order], m_ds[:, order]  # [G, M]
+        col = np.arange(G)[:, None] * n + src0[None, :]  # [G, M] reach column
+        # per layer: its requests' latest landing (step, row, time), largest own d_safe
+        q_L = np.searchsorted(layers, tv)
+        k_end, r_end = np.zeros(nL, dtype=np.int64), np.zeros(nL, dtype=np.int64)
+        T_end, dsq_max = np.full(nL, -np.inf), np.full(nL, -np.inf)
+        for acc, val in ((k_end, kT), (r_end, row_of), (T_end, T), (dsq_max, ds_own)):
+            np.maximum.at(acc, q_L, val)
+        far = np.where(own, G_hi[r_end[m_L], col], vm * T_end[m_L])
+        out_cf = np.flatnonzero((own & np.isnan(far)).ravel())  # outside the closed form
+        if out_cf.size:
+            far.flat[out_cf] = reach.exact_at(np.tile(k_end[m_L], G)[out_cf], col.flat[out_cf])[1]
+        # per (gone, layer with members): d_max and the farthest reach (max: exact by parts)
+        d_max, far_max = np.zeros((G, nL)), np.zeros((G, nL))
+        ne = np.flatnonzero(start[1:] > start[:-1])
+        d_max[:, ne] = np.maximum(dsq_max[ne], np.maximum.reduceat(ds_m, start[ne], axis=1))
+        far_max[:, ne] = np.maximum.reduceat(far, start[ne], axis=1)
+        # every (gone, request) at once, the requests layer by layer: its window, any
+        # member that could be within d_max at T, x0 in [x* - d - D_hi, x* + d] (D_lo = 0
+        # now), searched on one axis with the layers side by side and widened by the band
+        # at both ends (a hit is never beyond the upper end, as D_lo >= 0; at the lower
+        # end the tables' window decides: the edge, below)
+        qo = np.argsort(q_L, kind="stable")
+        Lr, xq = q_L[qo], x_arr[qo]
+        dm, fm = d_max[:, Lr], far_max[:, Lr]  # [G, Q]
+        x_min = float(min(x0.min(), xq.min()))
+        span = float(max(x0.max(), xq.max())) - x_min + 2.0 * float(dm.max() + fm.max()) + 1.0
+        axis = m_L * span + (x0 - x_min)
+        at = Lr * span - x_min
+        lo = np.searchsorted(axis, at + (xq - dm - (fm + band) - 1e-9) - band, side="left")
+        hi = np.searchsorted(axis, at + (xq + dm + 1e-9) + band, side="right")
+        lo, hi = np.maximum(lo, start[Lr]), np.minimum(hi, start[Lr + 1])
+        cnt = np.maximum(hi - lo, 0).ravel()  # [G * Q]: gone-major, then request
+        if not np.any(cnt):
+            return [(e, e.copy()) for _ in gones]
+        gq = np.repeat(np.arange(cnt.size), cnt)
+        gi, rq = gq // qo.size, qo[gq % qo.size]  # gone and request of each candidate pair
+        j = (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+             + np.repeat(lo.ravel(), cnt))
+        # the member's predicted interval relative to the landing point
+        gr, cj, oj, x_r, L_r = row_of[rq], col[gi, j], own[j], x_arr[rq], q_L[rq]
+        plan_d = vm[gi, j] * T[rq]
+        rel_lo = x0[j] + np.where(oj, G_lo[gr, cj], plan_d) - x_r
+        rel_hi = x0[j] + np.where(oj, G_hi[gr, cj], plan_d) - x_r
+        lim_lo, lim_hi = ds_own[rq], -ds_m[gi, j]
+        with np.errstate(invalid="ignore"):  # NaN: outside the closed form
+            clear = (np.abs(rel_lo - lim_lo) > band) & (np.abs(rel_hi - lim_hi) > band)
+        near = np.flatnonzero(oj & ~clear)
+        if near.size:  # the step tables decide
+            d_lo, d_hi = reach.exact_at(kT[rq[near]], cj[near])
+            rel_lo[near] = x0[j[near]] + d_lo - x_r[near]
+            rel_hi[near] = x0[j[near]] + d_hi - x_r[near]
+        hit = (rel_lo < lim_lo) & (rel_hi > lim_hi)
+        # a hit the widened window took in: is it in the tables' window?
+        d_r = d_max[gi, L_r]
+        edge = hit & (x0[j] < x_r - d_r - (far_max[gi, L_r] - band) - 1e-9)
+        for g, L in set(zip(gi[edge].tolist(), L_r[edge].tolist())):
+            in_L = slice(start[L], start[L + 1])
+            f_gl = far[g, in_L].copy()
+            own_l = own[in_L]
+            f_gl[own_l] = reach.exact_at(np.full(np.count_nonzero(own_l), k_end[L]),
+                                         col[g, in_L][own_l])[1]
+            mine = (gi == g) & (L_r == L)
+            hit[mine] &= x0[j[mine]] >= x_r[mine] - d_r[mine] - f_gl.max() - 1e-9
+        return [(valid[rq[hit & (gi == g)]], src[j[hit & (gi == g)]]) for g in range(G)]
 
     def departure_blockers(self, st: SimState, idx: IntA, tgt: IntA, gone: BoolA,
                            blockers: tuple[IntA, IntA] | None = None,
