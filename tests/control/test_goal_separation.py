@@ -69,10 +69,12 @@ def test_separated_box_cases() -> None:
     assert cut(-np.inf, 7.0) == (7.0, 7.0)  # below the box, reachable: its nearest point
     assert cut(14.0, np.inf) == (14.0, 14.0)  # above
     assert cut(3.0, 5.0) == (5.0, 5.0)
-    assert cut(-np.inf, -4.0) == (0.0, 0.0)  # not reachable: the reach's nearest end
-    assert cut(25.0, np.inf) == (20.0, 20.0)
-    assert cut(9.0, 5.0) == (7.0, 7.0)  # crossed (sandwiched): the midpoint
-    assert cut(30.0, 24.0) == (20.0, 20.0)  # ... clipped to the reach
+    # not reachable: the box's end towards the interval (not the whole set's)
+    assert cut(-np.inf, -4.0) == (10.0, 10.0)
+    assert cut(25.0, np.inf) == (12.0, 12.0)
+    assert cut(11.7, 10.9) == (11.3, 11.3)  # crossed (sandwiched): the midpoint ...
+    assert cut(9.0, 5.0) == (10.0, 10.0)  # ... clipped to the box
+    assert cut(30.0, 24.0) == (12.0, 12.0)
 
 
 def _two_in_the_high_layer(gap_excess: float, v_f: float, v_l: float, **planning):

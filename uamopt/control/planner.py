@@ -19,8 +19,8 @@
   horizon ``planning.horizon_s`` (default one slot ``chi dt`` if unset) from the pair's
   current positions *and velocities* is solved with the chosen backend; the solution
   ``(x_r, x_a)`` gives the goals ``(x_r, h_low)`` and ``(x_a, h_high)``, due at
-  ``t + horizon``. Each goal keeps the aircraft's same-layer neighbours' d_safe at the
-  due time (``planning.goal_separation``, default on): P4's box is cut to the
+  ``t + horizon``. Each goal keeps the aircraft out of its same-layer neighbours' d_safe
+  over the horizon (``planning.goal_separation``, default on): P4's box is cut to the
   separation-admissible interval (:mod:`uamopt.control.goal_separation`; pairs are
   planned in the assignment's order and each sees the goals planned before it).
   With ``planning.goal = "reference"`` a goal is a reference in time
@@ -43,8 +43,8 @@
   reachable set of the whole acceleration set (``out_of_reach``). A reference goal
   stands until it falls due: a pair (same carrier, same served aircraft) whose goals
   are not yet due is not re-planned (status ``kept``; unless an aircraft's same-layer
-  neighbours changed since, :mod:`uamopt.control.goal_separation`); so with a horizon of several
-  slots P4 is solved once per horizon per pair, and no goal moves between slots.
+  neighbours changed since, :mod:`uamopt.control.goal_separation`); so with a horizon of
+  several slots P4 is solved about once per horizon per pair.
 * **Seeds.** A randomised backend (``pso``) gets a seed derived from the run's seed,
   the slot index and the served aircraft (``numpy.random.SeedSequence``).
 * **Phases / rate.** The RIS phases follow the scheme at every step (the phase
@@ -358,7 +358,8 @@ class Planner:
                     and not (sep is not None and any(sep.neighbours_changed(int(a))
                                                      for a in ((k,) if fixed else (i, k))))):
                 # the same pair with goals not yet due: they stand (a goal is a position
-                # with a due time, re-planned when it falls due or the pair changes)
+                # with a due time, re-planned when it falls due, the pair changes or, with
+                # the separation bounds, an aircraft's neighbours change)
                 restore([k] if fixed else [i, k])
                 statuses["kept"] = statuses.get("kept", 0) + 1
                 continue

@@ -492,18 +492,19 @@ def separated_box(lower: Any, upper: Any, full_lower: Any, full_upper: Any, sep_
     Where the interval meets the box: their intersection. Else, where it meets the
     whole acceleration set's reach ``[full_lower, full_upper]``: the interval's point
     nearest the box (the least acceleration beyond the planning budget that keeps
-    separation), a box of one point. Else (inside d_safe, and no reachable goal gets out
-    by the due time): the reachable point closest to admissible, i.e. minimising the
-    worse violation ``max(x - sep_hi, sep_lo - x)`` over the whole set's reach, which
-    is the midpoint of the two bounds (they cross: both neighbours too close) clipped to
-    the reach, or the reach's end nearest the interval."""
+    separation), a box of one point. Else (no reachable goal is admissible): the point of
+    the box closest to admissible, minimising the worse violation ``max(x - sep_hi,
+    sep_lo - x)``: the midpoint of the two bounds (they cross: both neighbours too close)
+    clipped to the box, or the box's end towards the interval. Not the whole set's: when
+    nothing reachable restores separation by the due time, a goal at full acceleration
+    does not either, and in a packed layer it throws every aircraft about."""
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     sep_lo, sep_hi = np.asarray(sep_lo, dtype=float), np.asarray(sep_hi, dtype=float)
     lo, hi = np.maximum(lower, sep_lo), np.minimum(upper, sep_hi)
     f_lo, f_hi = np.maximum(full_lower, sep_lo), np.minimum(full_upper, sep_hi)
     nearest = np.where(f_hi < lower, f_hi, f_lo)
     with np.errstate(invalid="ignore"):  # inf - inf: both unbounded, never used
-        mid = np.clip(0.5 * (sep_lo + sep_hi), full_lower, full_upper)
+        mid = np.clip(0.5 * (sep_lo + sep_hi), lower, upper)
     point = np.where(f_lo <= f_hi, nearest, mid)
     ok = lo <= hi
     return np.where(ok, lo, point), np.where(ok, hi, point)
