@@ -38,6 +38,22 @@ def test_an_off_scale_peak_is_clipped_and_named() -> None:
     assert not [x for x in ax.texts if "off scale" in x.get_text()]
 
 
+def test_a_peak_over_a_zero_bulk_is_not_clipped_to_an_empty_axis() -> None:
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    t = np.arange(200) * 0.1
+    v = np.zeros((200, 3))
+    v[5, 2] = 3.0  # a repulsive field that acts in one sample only
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # matplotlib warns on identical y limits
+        ax = figures.plot_field(t, v, "z")
+    assert ax.get_ylim()[1] >= 3.0
+    assert not [x for x in ax.texts if "off scale" in x.get_text()]
+
+
 def test_a_png_drawn_once_is_the_savefig_png(tmp_path: Path) -> None:
     """figures.save draws a PNG once (savefig lays a constrained figure out in a walk of
     its own): the bytes are savefig's, for a constrained and a tight layout."""

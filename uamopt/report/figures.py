@@ -220,6 +220,8 @@ def _clip_outlier(ax: Any, t_s: np.ndarray, values: np.ndarray) -> None:
     lo, p99, top = float(fin.min()), float(np.percentile(fin, 99)), float(fin.max())
     if not top > OUTLIER * max(abs(p99), 1e-12):
         return
+    if not 1.5 * p99 > min(lo, 0.0):  # a bulk at zero (a field off nearly all flight):
+        return  # nothing to keep readable but the peaks themselves, and no empty axis
     k, i = np.unravel_index(np.nanargmax(np.where(np.isfinite(v), v, -np.inf)), v.shape)
     ax.set_ylim(min(lo, 0.0), 1.5 * p99)
     ax.text(0.98, 0.95, f"off scale: peak {top:.3g} (aircraft {i}, t = {t_s[k]:.1f} s)",
